@@ -56,3 +56,64 @@ def gravitation_m50(r_m50: np.ndarray, frames: EarthFrames, degree: int = 2) -> 
     """Zonal gravitation (m/s²) in M50 at M50 positions ``r_m50`` (…, 3)."""
     C = frames.C_m50_jsb
     return C.apply(gravitation_spin_frame(C.inv().apply(r_m50), degree))
+
+
+# --- numba scalar kernels (the same field, for compiled loops) ----------------------
+
+from numba import njit  # noqa: E402
+
+
+@njit(cache=True)
+def gravitation_spin_frame_scalar(x: float, y: float, z: float, degree: int):
+    """Scalar numba twin of :func:`gravitation_spin_frame`: the same constants and the same
+    operation order, returning ``(gx, gy, gz)`` (m/s²) in the spin frame."""
+    rn = np.sqrt(x * x + y * y + z * z)
+    s = z / rn
+    s2 = s * s
+    mu_r2 = GM_M3_S2 / rn**2
+    ar = A_M / rn
+    k2 = 1.5 * J2 * ar**2
+    fxy = 1.0 + k2 * (1.0 - 5.0 * s2)
+    fz = 1.0 + k2 * (3.0 - 5.0 * s2)
+    fz_offset = 0.0
+    if degree >= 3:
+        k3 = 2.5 * J3 * ar**3
+        fxy = fxy + k3 * (3.0 * s - 7.0 * s2 * s)
+        fz_offset = fz_offset + k3 * (6.0 * s2 - 7.0 * s2 * s2 - 0.6)
+    if degree >= 4:
+        k4 = -0.625 * J4 * ar**4
+        fxy = fxy + k4 * (3.0 - 42.0 * s2 + 63.0 * s2 * s2)
+        fz = fz + k4 * (15.0 - 70.0 * s2 + 63.0 * s2 * s2)
+    return -mu_r2 * fxy * x / rn, -mu_r2 * fxy * y / rn, -mu_r2 * (fz * s + fz_offset)
+
+
+@njit(cache=True)
+def gravitation_m50_scalar(rx: float, ry: float, rz: float, C_m50_jsb: np.ndarray, degree: int):
+    """Scalar numba twin of :func:`gravitation_m50`: ``C_m50_jsb`` is the 3×3 matrix
+    ``frames.C_m50_jsb.as_matrix()``; returns ``(gx, gy, gz)`` in M50 (m/s²)."""
+    C = C_m50_jsb
+    x = C[0, 0] * rx + C[1, 0] * ry + C[2, 0] * rz
+    y = C[0, 1] * rx + C[1, 1] * ry + C[2, 1] * rz
+    z = C[0, 2] * rx + C[1, 2] * ry + C[2, 2] * rz
+    gx, gy, gz = gravitation_spin_frame_scalar(x, y, z, degree)
+    return (C[0, 0] * gx + C[0, 1] * gy + C[0, 2] * gz,
+            C[1, 0] * gx + C[1, 1] * gy + C[1, 2] * gz,
+            C[2, 0] * gx + C[2, 1] * gy + C[2, 2] * gz)
+
+
+@njit(cache=True)
+def gravity_gradient_m50_scalar(rx: float, ry: float, rz: float, C_m50_jsb: np.ndarray,
+                                degree: int, out: np.ndarray):
+    """G = ∂g/∂r (1/s², M50) into ``out`` (3×3) by central differences of
+    :func:`gravitation_m50_scalar` with a step of 1e-6·|r| (truncation ~(h/r)² ≈ 1e-12,
+    rounding ~1e-10 relative)."""
+    h = 1e-6 * np.sqrt(rx * rx + ry * ry + rz * rz)
+    for j in range(3):
+        dx = h if j == 0 else 0.0
+        dy = h if j == 1 else 0.0
+        dz = h if j == 2 else 0.0
+        px, py, pz = gravitation_m50_scalar(rx + dx, ry + dy, rz + dz, C_m50_jsb, degree)
+        mx, my, mz = gravitation_m50_scalar(rx - dx, ry - dy, rz - dz, C_m50_jsb, degree)
+        out[0, j] = (px - mx) / (2.0 * h)
+        out[1, j] = (py - my) / (2.0 * h)
+        out[2, j] = (pz - mz) / (2.0 * h)

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from estimator.errors import InputError
-from estimator.frames import enu_from_ecef_matrix, geodetic_to_ecef
+from estimator.frames import OMEGA_EARTH_RAD_S, enu_from_ecef_matrix, geodetic_to_ecef
 from estimator.records import MEASUREMENT_UNITS, Stations
 
 
@@ -194,3 +194,25 @@ def residual(kind, measured, predicted) -> np.ndarray:
         rows = kind == k
         out[rows] = model(k).residual(np.asarray(measured)[rows], np.asarray(predicted)[rows])
     return out
+
+
+def predict_m50(kind, station, t, r_m50, v_m50, geometry: StationGeometry, frames,
+                jacobian: bool = False):
+    """h(x) for an inertial state: M50 position and inertial velocity at times ``t``.
+
+    The chain rule to the M50 state: r_e = C·r, v_e = C·v − ω×(C·r) with C = C_ECEF_M50(t)
+    and ω the Earth rate (``EarthFrames.m50_to_ecef``), so
+    ∂h/∂r = H_r·C − H_v·[ω×]·C and ∂h/∂v = H_v·C. Returns values (N,) and, with
+    ``jacobian=True``, H (N, 6) = ∂h/∂[r_m50, v_m50].
+    """
+    t = np.atleast_1d(np.asarray(t, float))
+    r_e, v_e = frames.m50_to_ecef(t, r_m50, v_m50)
+    if not jacobian:
+        return predict(kind, station, r_e, v_e, geometry)
+    values, H = predict(kind, station, r_e, v_e, geometry, jacobian=True)
+    C = frames.C_m50_ecef(t).inv().as_matrix()                       # ECEF ← M50, (N, 3, 3)
+    W = np.array([[0.0, -OMEGA_EARTH_RAD_S, 0.0], [OMEGA_EARTH_RAD_S, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    H_r = np.einsum("ni,nij->nj", H[:, :3], C) - np.einsum("ni,ij,njk->nk", H[:, 3:], W, C)
+    H_v = np.einsum("ni,nij->nj", H[:, 3:], C)
+    return values, np.concatenate([H_r, H_v], axis=1)
+

@@ -436,9 +436,29 @@ def preprocess(platforms: PlatformData | Sequence[PlatformData],
         rate_limit=np.radians(options.redundancy_rate_dps), compare=compare)
     for text in selection.alerts:
         _warn(messages, text)
+    strapdown = _with_platform_attitude(strapdown, fits, preferred, platforms)
     return Preprocessed(strapdown=strapdown, units=per_unit, samples=reports, selection=selection,
                         euler_max_pitch_deg={u: f.max_pitch_deg for u, f in fits.items()},
                         warnings=messages, fits=fits)
+
+
+def _with_platform_attitude(strapdown: StrapdownData, fits: dict, preferred: int,
+                            platforms: list[PlatformData]) -> StrapdownData:
+    """Add C_P_b (the fitted attitude of the unit that fed each sample, the preferred one
+    where blended or unavailable) and the preferred unit's REFSMMAT to the output."""
+    t = strapdown.t
+    source = np.where(np.isin(strapdown.unit, list(fits)), strapdown.unit, preferred)
+    q = np.empty((len(t), 4))
+    for unit, fit in fits.items():
+        m = source == unit
+        if m.any():
+            q[m] = fit.attitude_at(np.clip(t[m], *fit.span)).as_quat(scalar_first=True)
+    flips = np.cumprod(np.where(np.sum(q[1:] * q[:-1], axis=1) < 0.0, -1.0, 1.0))
+    q[1:] *= flips[:, None]
+    C = np.asarray(next(p for p in platforms if p.unit == preferred).C_platform_m50, float)
+    return StrapdownData(t=t, w_body=strapdown.w_body, f_body=strapdown.f_body,
+                         in_gap=strapdown.in_gap, unit=strapdown.unit, q_platform_body=q,
+                         C_platform_m50=C)
 
 
 def options_from(overrides: dict) -> PreprocessOptions:

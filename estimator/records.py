@@ -187,6 +187,13 @@ class StrapdownData:
     platform drift). f_body : (N, 3) m/s², specific force in body axes. in_gap : (N,) bool,
     sample lies inside a data gap (bridged by the spline). unit : (N,) int, the IMU unit
     that fed the sample (0 where several were blended).
+
+    Optional, what the estimator needs besides the rates (both written by the
+    preprocessor): q_platform_body : (N, 4) scalar-first C_P_b, the fitted gimbal attitude
+    of the body in the platform of the unit that fed the sample (the preferred unit where
+    blended) — the hybrid formulation takes its initial attitude from it, the classical one
+    its whole attitude; C_platform_m50 : (3, 3), the nominal M50 → platform matrix
+    (REFSMMAT) of the platforms.
     """
 
     t: np.ndarray
@@ -194,10 +201,13 @@ class StrapdownData:
     f_body: np.ndarray
     in_gap: np.ndarray
     unit: np.ndarray
+    q_platform_body: np.ndarray | None = None
+    C_platform_m50: np.ndarray | None = None
 
     def __post_init__(self):
+        extra = {} if self.q_platform_body is None else {"q_platform_body": self.q_platform_body}
         _check_lengths("strapdown", self.t, w_body=self.w_body, f_body=self.f_body,
-                       in_gap=self.in_gap, unit=self.unit)
+                       in_gap=self.in_gap, unit=self.unit, **extra)
 
     def to_h5(self, parent: h5py.Group) -> h5py.Group:
         g = parent.require_group("strapdown")
@@ -206,6 +216,12 @@ class StrapdownData:
         write_array(g, "f_body", self.f_body, "m/s^2", frame="body")
         write_array(g, "in_gap", self.in_gap.astype(bool), "1")
         write_array(g, "unit", self.unit.astype(np.int32), "1")
+        if self.q_platform_body is not None:
+            write_array(g, "q_platform_body", self.q_platform_body, "1", order=QUATERNION_ORDER,
+                        description="C_P_b: body → platform of the unit that fed the sample")
+        if self.C_platform_m50 is not None:
+            write_array(g, "C_platform_m50", self.C_platform_m50, "1",
+                        description="nominal M50-to-platform matrix (REFSMMAT)")
         return g
 
     @classmethod
@@ -213,4 +229,41 @@ class StrapdownData:
         g = read_group(parent, "strapdown")
         return cls(t=read_array(g, "t"), w_body=read_array(g, "w_body", (3,)),
                    f_body=read_array(g, "f_body", (3,)), in_gap=read_array(g, "in_gap", dtype=bool),
-                   unit=read_array(g, "unit", dtype=int))
+                   unit=read_array(g, "unit", dtype=int),
+                   q_platform_body=read_array(g, "q_platform_body", (4,)) if "q_platform_body" in g else None,
+                   C_platform_m50=read_array(g, "C_platform_m50", (3,)) if "C_platform_m50" in g else None)
+
+
+@dataclass
+class InitialState:
+    """The a-priori state at the first strapdown sample (e.g. the onboard navigation state
+    at entry interface): t (s), r_m50 (3,) m, v_m50 (3,) m/s inertial. Its σ is an
+    estimator option (``prior_position_m``, ``prior_velocity_mps``)."""
+
+    t: float
+    r_m50: np.ndarray
+    v_m50: np.ndarray
+
+    def __post_init__(self):
+        self.t = float(self.t)
+        self.r_m50 = np.asarray(self.r_m50, float).reshape(-1)
+        self.v_m50 = np.asarray(self.v_m50, float).reshape(-1)
+        for name in ("r_m50", "v_m50"):
+            value = getattr(self, name)
+            if value.shape != (3,) or not np.all(np.isfinite(value)):
+                raise InputError(f"initial_state: {name} must be 3 finite numbers, got {value!r}")
+        if not np.isfinite(self.t):
+            raise InputError("initial_state: t is not finite")
+
+    def to_h5(self, parent: h5py.Group) -> h5py.Group:
+        g = parent.require_group("initial_state")
+        write_array(g, "t", np.float64(self.t), "s")
+        write_array(g, "r_m50", self.r_m50, "m", frame="M50")
+        write_array(g, "v_m50", self.v_m50, "m/s", frame="M50 inertial")
+        return g
+
+    @classmethod
+    def from_h5(cls, parent: h5py.Group) -> "InitialState":
+        g = read_group(parent, "initial_state")
+        return cls(t=float(read_array(g, "t")), r_m50=read_array(g, "r_m50"),
+                   v_m50=read_array(g, "v_m50"))

@@ -94,6 +94,67 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_estimate(args) -> int:
+    import json
+    import time
+
+    import h5py
+    from estimator.filter import estimate, options_from, read_inputs
+    from estimator.h5store import atomic_h5, open_h5
+    source = args.file
+    output = args.output or source.with_name(source.stem + ".bet.h5")
+    inputs = [source] + ([args.tracking] if args.tracking else [])
+    if any(output.resolve() == p.resolve() for p in inputs if p.exists()):
+        raise InputError(f"{output}: the output would overwrite an input file; choose another -o")
+    fields = {"formulation": args.formulation} if args.formulation else {}
+    options = options_from(fields)
+    strapdown, tracking, initial, frames = read_inputs(source, args.tracking)
+    start = time.perf_counter()
+    try:
+        est = estimate(strapdown, tracking, initial, frames, options)
+    except InputError as exc:
+        blame = args.tracking if (args.tracking and str(exc).startswith("tracking")) else source
+        raise InputError(f"{blame}: {exc}") from None
+    elapsed = time.perf_counter() - start
+    summary = {"file": str(source), "formulation": est.formulation, "iterations": est.iterations,
+               "converged": est.converged, "timing": {"estimate_s": round(elapsed, 3)},
+               "residuals": {"offered": int(len(est.residuals.t)),
+                             "accepted": int(est.residuals.accepted.sum())},
+               "output": str(output)}
+    with open_h5(source) as f:
+        if "truth" in f:
+            from sim.score import score_estimate
+            from sim.truth import Truth
+            summary.update(score_estimate(est, Truth.from_h5(f)))
+    with atomic_h5(output) as out, h5py.File(source, "r") as f:
+        for key, value in f.attrs.items():
+            out.attrs[key] = value
+        for name in f:
+            if name != "estimate":
+                f.copy(name, out)
+        if "estimate" in f:
+            for name in f["estimate"]:
+                if name != est.formulation:
+                    f.copy(f"estimate/{name}", out.require_group("estimate"))
+        if args.tracking:
+            if "tracking" in out:
+                del out["tracking"]
+            tracking.to_h5(out)
+        est.to_h5(out)
+        out.attrs["estimate_summary_json"] = json.dumps(summary)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"wrote {output}: /estimate/{est.formulation}, {len(est.t)} epochs, "
+              f"{est.iterations} iterations ({'converged' if est.converged else 'NOT converged'}), "
+              f"{summary['residuals']['accepted']} of {summary['residuals']['offered']} measurements accepted")
+        if "bet" in summary:
+            b = summary["bet"]
+            print(f"BET vs truth: pos {b['pos_rms_m']:.2f} m, vel {b['vel_rms_mps']:.4f} m/s, "
+                  f"att {b['att_rms_deg']:.5f} deg rms; within 3σ {b['within_3sigma_fraction']:.3f}")
+    return 0
+
+
 def cmd_figures(args) -> int:
     from sim.report import make_figures
     for path in make_figures(args.results, args.outdir):
@@ -141,6 +202,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="results HDF5 file (default results/<scenario>.h5)")
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("estimate", help="strapdown data + tracking → BET (filter and smoother)")
+    p.add_argument("file", type=Path, help="HDF5 file with /strapdown (or /imu/N), /initial_state, "
+                   "/tracking and the root attribute epoch_utc")
+    p.add_argument("--tracking", type=Path, help="HDF5 file with /tracking (default: FILE)")
+    p.add_argument("-o", "--output", type=Path, default=None,
+                   help="output HDF5 file: FILE's groups plus /estimate/<formulation> (default FILE.bet.h5)")
+    p.add_argument("--formulation", choices=["hybrid", "classical", "classical_no_misalignment"],
+                   help="default hybrid")
+    p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
+    p.set_defaults(func=cmd_estimate)
 
     p = sub.add_parser("figures", help="the paper's Figs. 3–8 (PNG) from a `bet run` results file")
     p.add_argument("results", type=Path, help="results HDF5 file from bet run")

@@ -16,7 +16,7 @@ FORMAT_VERSION = 1
 def results_file(path: str | Path, scenario, mode: str = "w"):
     """Open a results file for atomic writing, stamped with the scenario.
 
-    Root attributes: ``epoch_utc`` (time origin t = 0), ``scenario`` (name), ``seed``,
+    Root attributes: ``epoch_utc`` (time origin t = 0), ``dut1_s`` (UT1 − UTC), ``scenario`` (name), ``seed``,
     ``scenario_yaml`` (the resolved scenario text), ``format_version``.
     """
     with atomic_h5(path, mode) as f:
@@ -27,6 +27,7 @@ def results_file(path: str | Path, scenario, mode: str = "w"):
 def stamp(f: h5py.File, scenario) -> None:
     """Write the scenario's identity into a file's root attributes."""
     f.attrs["epoch_utc"] = scenario.epoch_utc
+    f.attrs["dut1_s"] = scenario.dut1_s
     f.attrs["scenario"] = scenario.name
     f.attrs["seed"] = scenario.seed
     f.attrs["scenario_yaml"] = scenario.to_yaml()

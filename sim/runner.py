@@ -1,16 +1,23 @@
-"""One run of a scenario: truth → sensors → preprocess → score, into one results file."""
+"""One run of a scenario: truth → sensors → preprocess → estimate → score, into one results file."""
 
 from __future__ import annotations
 
 import json
 import time
+
+import numpy as np
 from dataclasses import dataclass
 from pathlib import Path
 
+from estimator.estimate import Estimate
+from estimator.filter import estimate as run_estimator
+from estimator.frames import EarthFrames
 from estimator.preprocess import Preprocessed, preprocess, write_report
+from estimator.records import InitialState
 from sim.results import results_file
 from sim.scenario import Scenario
-from sim.score import score_strapdown
+from sim.estimation import estimator_options, initial_state
+from sim.score import score_estimate, score_strapdown, score_terms
 from sim.sensors import SensorData, sense
 from sim.truth import Truth, fly
 
@@ -22,6 +29,8 @@ class RunResult:
     truth: Truth
     sensors: SensorData
     preprocessed: Preprocessed
+    estimate: Estimate | None
+    initial: InitialState | None
     summary: dict
 
 
@@ -48,16 +57,39 @@ def run(scenario: Scenario, output: str | Path | None = None) -> RunResult:
         "strapdown": score_strapdown(preprocessed.strapdown, truth),
         "selection": preprocessed.selection.describe() if preprocessed.selection else "",
         "rejected_samples": {str(u): r.n_rejected for u, r in preprocessed.samples.items()},
-        "timing": {k: round(v, 3) for k, v in clock.items()},
-        "output": str(output),
     }
+    est, initial = None, None
+    if sensors.tracking is not None and len(sensors.tracking.t):
+        mark = time.perf_counter()
+        options = estimator_options(scenario)
+        sd = preprocessed.strapdown
+        initial = initial_state(truth, float(sd.t[0]), options, scenario.seed)
+        est = run_estimator(sd, sensors.tracking, initial,
+                            EarthFrames(scenario.epoch_utc, scenario.dut1_s), options)
+        clock["estimate_s"] = time.perf_counter() - mark
+        summary["formulation"] = est.formulation
+        summary.update(score_estimate(est, truth))
+        summary["iterations"] = est.iterations
+        summary["converged"] = est.converged
+        res = est.residuals
+        summary["residuals"] = {"offered": int(len(res.t)), "accepted": int(res.accepted.sum()),
+                                "rejected": {r: int(np.sum(res.reason == r))
+                                             for r in sorted(set(res.reason) - {""})}}
+        unit = int(np.bincount(sd.unit[sd.unit > 0]).argmax()) if np.any(sd.unit > 0) else 0
+        true_bias = np.array([st.range_bias_m for st in scenario.sensors.tracking.stations])
+        summary["terms"] = score_terms(est, sensors.errors.get("platform_imu", {}), unit, true_bias)
+    summary["timing"] = {k: round(v, 3) for k, v in clock.items()}
+    summary["output"] = str(output)
     with results_file(output, scenario) as f:
         truth.to_h5(f)
         sensors.to_h5(f)
         preprocessed.strapdown.to_h5(f)
         write_report(f, preprocessed, scenario.preprocess)
+        if est is not None:
+            initial.to_h5(f)
+            est.to_h5(f)
         f.attrs["summary_json"] = json.dumps(summary)
-    return RunResult(truth, sensors, preprocessed, summary)
+    return RunResult(truth, sensors, preprocessed, est, initial, summary)
 
 
 def summary_table(summary: dict) -> str:
@@ -70,6 +102,26 @@ def summary_table(summary: dict) -> str:
              f"{'  body acceleration, mg':<40}{s['accel_rms_mg']:>12.4f}{s['accel_max_mg']:>12.4f}",
              f"{'  samples (in gaps)':<40}{s['samples']:>12d}{s['samples_in_gap']:>12d}",
              "",
+             *_estimate_lines(summary),
              f"unit selection: {summary['selection'] or '-'}",
              "timing: " + ", ".join(f"{k} {v:.2f}" for k, v in summary["timing"].items())]
     return "\n".join(lines)
+
+
+def _estimate_lines(summary: dict) -> list[str]:
+    if "bet" not in summary:
+        return ["estimate: not run (no tracking)", ""]
+    lines = [f"estimate ({summary['formulation']}, {summary['iterations']} iterations"
+             f"{'' if summary['converged'] else ', NOT converged'}) vs truth (3-axis)",
+             f"{'':<26}{'pos rms m':>11}{'vel rms m/s':>13}{'att rms deg':>13}{'within 3σ':>11}"]
+    for name in ("bet", "filter"):
+        s = summary[name]
+        for arc, prefix in (("whole entry", ""), ("tracked arc", "tracked_")):
+            lines.append(f"  {name + ' ' + arc:<24}{s[prefix + 'pos_rms_m'] or float('nan'):>11.2f}"
+                         f"{s[prefix + 'vel_rms_mps'] or float('nan'):>13.4f}"
+                         f"{s[prefix + 'att_rms_deg'] or float('nan'):>13.5f}"
+                         + (f"{s['within_3sigma_fraction']:>11.3f}" if not prefix else ""))
+    r = summary["residuals"]
+    lines.append(f"  tracking: {r['accepted']} of {r['offered']} accepted; rejected {r['rejected'] or 'none'}")
+    lines.append("")
+    return lines

@@ -14,6 +14,7 @@ from pydantic import Field, ValidationError, field_validator
 
 from estimator.errors import InputError
 from estimator.frames import parse_epoch_utc
+from estimator.filter import EstimatorOptions
 from estimator.preprocess import PreprocessOptions
 from sim.schema import StrictModel
 from sim.sensors import SensorSettings
@@ -31,6 +32,7 @@ class Scenario(StrictModel):
     truth: TruthSettings
     sensors: SensorSettings = SensorSettings()
     preprocess: PreprocessOptions = PreprocessOptions()
+    estimate: EstimatorOptions = EstimatorOptions()
 
     @field_validator("epoch_utc")
     @classmethod

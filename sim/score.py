@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.interpolate import CubicSpline
+from scipy.stats import chi2
 
 from estimator.records import StrapdownData
 from sim.truth import Truth
@@ -47,4 +48,90 @@ def score_strapdown(strapdown: StrapdownData, truth: Truth) -> dict:
     if np.any(strapdown.in_gap) and np.any(inside):
         out["rate_rms_outside_gaps_dps"] = error_stats(dw[inside], DEG)[0]
         out["accel_rms_outside_gaps_mg"] = error_stats(df[inside], 1e-3 * G0_MPS2)[0]
+    return out
+
+
+CHI2_3_99_73 = float(chi2.ppf(0.9973, 3))
+"""χ²(3) 99.73 % point (the 3σ ellipsoid of a 3-vector), ≈ 14.16."""
+
+
+def estimate_errors(history, t: np.ndarray, truth: Truth) -> dict[str, np.ndarray]:
+    """True minus estimated position (m), velocity (m/s) and attitude (rad, M50 axes,
+    C_true = exp([δθ×])·C_est — the convention of the estimate's covariance) at ``t``."""
+    from scipy.spatial.transform import Rotation, Slerp
+    truth_R = Slerp(truth.t, Rotation.from_quat(truth.q_m50_body, scalar_first=True))(t)
+    est_R = Rotation.from_quat(history.q_m50_body, scalar_first=True)
+    return {"pos": truth_at(truth, "r_m50", t) - history.r_m50,
+            "vel": truth_at(truth, "v_m50", t) - history.v_m50,
+            "att": (truth_R * est_R.inv()).as_rotvec()}
+
+
+def mahalanobis2(err: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """eᵀ P⁻¹ e per epoch for (E, 3) errors and (E, 3, 3) covariances."""
+    return np.einsum("ei,ei->e", err, np.linalg.solve(P, err[..., None])[..., 0])
+
+
+GROUPS = {"pos": ("m", 1.0, 0), "vel": ("mps", 1.0, 3), "att": ("deg", DEG, 6)}
+"""State group → (unit in the key names, SI → unit divisor, offset in the 9×9 covariance)."""
+
+
+def score_history(history, t: np.ndarray, truth: Truth, tracked: tuple[float, float] | None) -> dict:
+    """One ``bet`` / ``filter`` block: 3-axis error magnitudes against truth over the
+    epochs and over the tracked arc (first to last accepted radar sample); the share of
+    (epoch, group) pairs whose Mahalanobis distance against the group's own 3×3
+    covariance lies inside the χ²(3) 99.73 % point (``within_3sigma_fraction``, and per
+    group); the rms of the formal 1σ (RSS of the three axes)."""
+    err = estimate_errors(history, t, truth)
+    arc = np.zeros(len(t), bool) if tracked is None else (t >= tracked[0]) & (t <= tracked[1])
+    out, inside = {}, {}
+    for group, (unit, scale, k) in GROUPS.items():
+        rms, mx = error_stats(err[group], scale)
+        out[f"{group}_rms_{unit}"], out[f"{group}_max_{unit}"] = rms, mx
+        out[f"tracked_{group}_rms_{unit}"] = error_stats(err[group][arc], scale)[0] if arc.any() else None
+        P = history.P[:, k:k + 3, k:k + 3]
+        inside[group] = float(np.mean(mahalanobis2(err[group], P) < CHI2_3_99_73))
+        sig = np.sqrt(np.trace(P, axis1=1, axis2=2)) / scale
+        out[f"sigma_{group}_rms_{unit}"] = float(np.sqrt(np.mean(sig ** 2)))
+        out[f"tracked_sigma_{group}_rms_{unit}"] = float(np.sqrt(np.mean(sig[arc] ** 2))) if arc.any() else None
+    out["within_3sigma_fraction"] = float(np.mean(list(inside.values())))
+    out.update({f"within_3sigma_{g}": v for g, v in inside.items()})
+    return out
+
+
+def score_estimate(estimate, truth: Truth) -> dict:
+    """The ``bet`` (smoothed) and ``filter`` (forward) blocks of the run summary."""
+    tracked = estimate.residuals.accepted_span()
+    return {"bet": score_history(estimate.smoothed, estimate.t, truth, tracked),
+            "filter": score_history(estimate.filtered, estimate.t, truth, tracked)}
+
+
+TERM_YAML = {"gyro_bias": ("gyro_bias_deg_h", np.pi / 180.0 / 3600.0),
+             "accel_bias": ("accel_bias_ug", 1e-6 * G0_MPS2),
+             "accel_scale": ("accel_scale_factor_ppm", 1e-6),
+             "gyro_g_sensitive": ("gyro_g_sensitive_deg_h_g", np.pi / 180.0 / 3600.0 / G0_MPS2),
+             "gyro_g2_sensitive": ("gyro_g2_sensitive_deg_h_g2", np.pi / 180.0 / 3600.0 / G0_MPS2 ** 2),
+             "misalignment": ("misalignment_arcsec", np.pi / 180.0 / 3600.0)}
+"""Estimate term → (the sensor's drawn term in /sensor_errors/platform_imu, YAML unit in SI)."""
+
+
+def score_terms(estimate, imu_errors: dict, unit: int, range_bias_true_m: np.ndarray) -> dict:
+    """Estimated error terms against the drawn ones of the unit that fed the estimator, in
+    the YAML units: ``{name: {"estimate": [..], "sigma": [..], "true": [..], "z": [..]}}``
+    (z = (estimate − true)/σ; None where the term is not estimated)."""
+    out = {}
+    for name, (value, sigma) in estimate.terms.items():
+        yaml_name, si = TERM_YAML[name]
+        true = imu_errors.get(f"{unit}/{yaml_name}")
+        if true is None:
+            continue
+        true = np.asarray(true[0] if isinstance(true, tuple) else true, float)
+        est, sig = np.asarray(value) / si, np.asarray(sigma) / si
+        z = [float((e - x) / s) if s > 0 else None for e, x, s in zip(est, true, sig)]
+        out[name] = {"estimate": est.tolist(), "sigma": sig.tolist(), "true": true.tolist(), "z": z}
+    sig = np.asarray(estimate.range_bias_sigma_m, float)
+    est = np.asarray(estimate.range_bias_m, float)
+    out["range_bias_m"] = {"estimate": est.tolist(), "sigma": sig.tolist(),
+                           "true": np.asarray(range_bias_true_m, float).tolist(),
+                           "z": [float((e - x) / s) if s > 0 else None
+                                 for e, x, s in zip(est, range_bias_true_m, sig)]}
     return out

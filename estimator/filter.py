@@ -1,0 +1,520 @@
+"""Best estimated trajectory: iterated error-state Kalman filter and RTS smoother (filterpy).
+
+The nominal trajectory is integrated outside the filter (:mod:`estimator.strapdown`); the
+filter estimates the error of that nominal, δx = [δr, δv, δθ, δd, δb, δk, δk1, δk2,
+range biases] (M50 axes for the navigation part, C_true = exp([δθ×])·C_nominal; the
+sensor error terms in platform axes as the paper's eqs. 4–5 write them), with filterpy's
+``KalmanFilter`` (per-epoch F = Φ, Q, scalar H, R; Joseph-form update) forward and its
+``rts_smoother`` backward. The smoothed correction at the first epoch is applied to the
+initial state and the error terms, the nominal is re-integrated and re-linearized, and
+the loop stops when that correction is far below its σ (Gauss–Newton on the MAP problem:
+the prior keeps its original mean; DESIGN.md, "Estimator formulations").
+
+Formulations (Heck et al., "Comparison of the Hybrid Inertial Formulation With a
+Classical Inertial Formulation"):
+
+* ``hybrid`` — the paper's: the nominal attitude is integrated from the equivalent
+  strapdown body rates, velocity from C_M50_b·f_b; the initial attitude is the nominal
+  REFSMMAT times the resolver attitude at t0, so its error is the platform misalignment
+  ε0, which δθ solves from tracking;
+* ``classical`` — the platform's labelled M50 accelerations (C_M50_P·f_P) drive the
+  translation; the attitude is the gimbal attitude C_M50_P'·C_P_b(t); the misalignment ε
+  (and its drift) are states, δθ ≡ ε;
+* ``classical_no_misalignment`` — the same without ε: the attitude error follows ε0 and
+  the accelerations are mis-mapped by ε×f.
+
+Noise model (what the scenario states, nothing inflated): accelerometer noise as a
+velocity random walk; the 1-count velocity quantization as a white, non-accumulating
+velocity error (σ = q/√12, DESIGN.md) whose integral random-walks the position; the
+resolver errors as a white attitude error on the output (they cancel in C_M50_b·f_b);
+optional angle random walk. The white terms are added to the reported covariance.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+from pydantic import BaseModel, ConfigDict, Field
+from scipy.spatial.transform import Rotation
+
+from estimator import measurements as meas
+from estimator.errors import InputError
+from estimator.estimate import Estimate, Residuals, StateHistory
+from estimator.frames import EarthFrames
+from estimator.gravity import gravitation_m50
+from estimator.records import InitialState, StrapdownData, Tracking
+from estimator.strapdown import N_NAV, ErrorTerms, integrate, transition
+
+ARCSEC = math.pi / (180.0 * 3600.0)
+DEG_H = math.pi / (180.0 * 3600.0)
+G0 = 9.80665
+FORMULATIONS = ("hybrid", "classical", "classical_no_misalignment")
+TERM_NAMES = ("gyro_bias", "accel_bias", "accel_scale", "gyro_g_sensitive", "gyro_g2_sensitive")
+"""The error-term blocks, in the order of :class:`estimator.strapdown.ErrorTerms`."""
+
+Vec3 = tuple[float, float, float]
+
+
+class EstimatorOptions(BaseModel):
+    """Estimator settings (the ``estimate`` section of a scenario; ``bet estimate`` flags).
+
+    Priors and noise are 1σ per axis, Table 1 (calibrated) by default. A prior of 0 removes
+    that error term (or the range biases) from the state.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    formulation: Literal["hybrid", "classical", "classical_no_misalignment"] = "hybrid"
+    epoch_rate_hz: float = Field(1.0, gt=0.0, le=50.0, description="filter epochs (and output grid)")
+    transition_step_s: float = Field(0.1, gt=0.0, le=1.0, description="Φ integration sub-step")
+    max_iterations: int = Field(8, ge=1, le=50)
+    convergence_sigma: float = Field(0.01, gt=0.0, description="stop when every initial-state and "
+                                     "error-term correction is below this many of its σ")
+    gravity_degree: Literal[2, 3, 4] = 2
+    prior_position_m: float = Field(1000.0, gt=0.0)
+    prior_velocity_mps: float = Field(1.0, gt=0.0)
+    prior_attitude_arcsec: float = Field(36.0, gt=0.0, description="initial misalignment ε0")
+    prior_gyro_bias_deg_h: float = Field(0.022, ge=0.0)
+    prior_accel_bias_ug: float = Field(10.0, ge=0.0)
+    prior_accel_scale_ppm: float = Field(100.0, ge=0.0)
+    prior_gyro_g_sensitive_deg_h_g: float = Field(0.025, ge=0.0)
+    prior_gyro_g2_sensitive_deg_h_g2: float = Field(0.025, ge=0.0)
+    prior_range_bias_m: float = Field(10.0, ge=0.0, description="per station; 0: not estimated")
+    accel_noise_ug: float = Field(5.0, ge=0.0, description="1σ of the 1-s average acceleration (VRW)")
+    gyro_random_drift_deg_rt_h: float = Field(0.0, ge=0.0, description="angle random walk")
+    velocity_quantum_mps: float = Field(0.01, ge=0.0, description="accumulator count (white velocity error)")
+    downlist_interval_s: float = Field(1.0, gt=0.0, description="platform sample spacing")
+    attitude_noise_arcsec: Vec3 = Field(
+        (18.9, 13.3, 13.3), description="white attitude error of the resolver attitude, body axes "
+        "(20″ quantization + 12″ noise per gimbal; outer and inner roll both act about x)")
+    gate_sigma: float = Field(5.0, gt=0.0, description="reject a measurement beyond this many σ of its innovation")
+    gate_arm_position_sigma_m: float = Field(100.0, gt=0.0, description="gating starts once the "
+                                             "position σ (largest axis) is below this")
+
+    def term_sigmas(self) -> dict[str, float]:
+        """A-priori 1σ of each error-term block, SI."""
+        return {"gyro_bias": self.prior_gyro_bias_deg_h * DEG_H,
+                "accel_bias": self.prior_accel_bias_ug * 1e-6 * G0,
+                "accel_scale": self.prior_accel_scale_ppm * 1e-6,
+                "gyro_g_sensitive": self.prior_gyro_g_sensitive_deg_h_g * DEG_H / G0,
+                "gyro_g2_sensitive": self.prior_gyro_g2_sensitive_deg_h_g2 * DEG_H / G0 ** 2}
+
+
+def options_from(fields: dict) -> EstimatorOptions:
+    """EstimatorOptions from a dict; one-line :class:`InputError` naming the field."""
+    from pydantic import ValidationError
+    try:
+        return EstimatorOptions.model_validate(fields)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = ".".join(str(p) for p in err["loc"]) or "(options)"
+        msg = "unknown field" if err["type"] == "extra_forbidden" else err["msg"]
+        raise InputError(f"estimate.{loc}: {msg}") from None
+
+
+# ------------------------------------------------------------------------- the state layout
+
+@dataclass(frozen=True)
+class StateLayout:
+    """Which error states are active and where they sit in the filter vector."""
+
+    names: tuple[str, ...]        # one per active scalar state
+    full_index: np.ndarray        # active → index in the full [9 nav, 15 terms, S biases] vector
+    n_stations: int
+    bias_stations: np.ndarray     # stations whose range bias is a state
+
+    @property
+    def n(self) -> int:
+        return len(self.names)
+
+    def position(self, full: int) -> int | None:
+        hit = np.flatnonzero(self.full_index == full)
+        return int(hit[0]) if len(hit) else None
+
+
+def build_layout(options: EstimatorOptions, n_stations: int, range_stations) -> StateLayout:
+    names, full = [], []
+    attitude = options.formulation != "classical_no_misalignment"
+    for k, group in enumerate(("dr", "dv", "dtheta")):
+        if group == "dtheta" and not attitude:
+            continue
+        for axis in "xyz":
+            names.append(f"{group}_{axis}")
+            full.append(3 * k + axis_index(axis))
+    sig = options.term_sigmas()
+    for b, name in enumerate(TERM_NAMES):
+        drift = name.startswith("gyro")
+        if sig[name] <= 0.0 or (drift and not attitude):
+            continue
+        for axis in "xyz":
+            names.append(f"{name}_{axis}")
+            full.append(N_NAV + 3 * b + axis_index(axis))
+    stations = np.array(sorted(set(int(s) for s in range_stations)), int) \
+        if options.prior_range_bias_m > 0 else np.zeros(0, int)
+    for s in stations:
+        names.append(f"range_bias_{s}")
+        full.append(N_NAV + 15 + s)
+    return StateLayout(tuple(names), np.asarray(full, int), n_stations, stations)
+
+
+def axis_index(axis: str) -> int:
+    return "xyz".index(axis)
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+# ------------------------------------------------------------------------- inputs
+
+@dataclass
+class FormulationInputs:
+    """What one formulation integrates: data in frame X, and how X maps to the body."""
+
+    w_x: np.ndarray
+    f_x: np.ndarray
+    q0_prior: Rotation            # C_M50_X at t0, a priori
+    C_x_body: Rotation | None     # C_X_b per sample (classical: C_P_b), None for X = body
+
+
+def formulation_inputs(strapdown: StrapdownData, formulation: str) -> FormulationInputs:
+    """Hybrid: body data, q0 = C_M50_P(REFSMMAT)·C_P_b(t0). Classical: labelled platform
+    accelerations f_P = C_P_b·f_b with no rotation, q0 = C_M50_P (the platform itself)."""
+    if strapdown.q_platform_body is None or strapdown.C_platform_m50 is None:
+        raise InputError("strapdown: q_platform_body and C_platform_m50 are required "
+                         "(re-run the preprocessor: bet preprocess writes them)")
+    C_pm = np.asarray(strapdown.C_platform_m50, float)
+    if C_pm.shape != (3, 3) or not np.allclose(C_pm @ C_pm.T, np.eye(3), atol=1e-6):
+        raise InputError("strapdown: C_platform_m50 is not a 3×3 rotation matrix")
+    R_m50_P = Rotation.from_matrix(C_pm.T)
+    R_P_b = Rotation.from_quat(strapdown.q_platform_body, scalar_first=True)
+    if formulation == "hybrid":
+        return FormulationInputs(np.asarray(strapdown.w_body, float), np.asarray(strapdown.f_body, float),
+                                 R_m50_P * R_P_b[0], None)
+    f_p = R_P_b.apply(strapdown.f_body)
+    return FormulationInputs(np.zeros_like(f_p), f_p, R_m50_P, R_P_b)
+
+
+def _check_inputs(strapdown: StrapdownData, tracking: Tracking, initial: InitialState):
+    from estimator.records import check_time_series
+    check_time_series("strapdown", strapdown, ("w_body", "f_body"))
+    if strapdown.q_platform_body is not None:
+        check_time_series("strapdown", strapdown, ("q_platform_body",))
+    if tracking is None or len(tracking.t) == 0:
+        raise InputError("tracking: no measurements (the estimator needs /tracking)")
+    for name in ("t", "value", "sigma"):
+        arr = np.asarray(getattr(tracking, name), float)
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise InputError(f"tracking: {name} is not finite at row {i}")
+    sig = np.asarray(tracking.sigma, float)
+    if np.any(sig <= 0.0):
+        raise InputError(f"tracking: sigma is not positive at row {int(np.flatnonzero(sig <= 0)[0])}")
+    n_st = len(tracking.stations.name)
+    st = np.asarray(tracking.station, int)
+    bad = (st < 0) | (st >= n_st)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise InputError(f"tracking: station {st[i]} at row {i} is not in /tracking/stations "
+                         f"({n_st} stations)")
+    if abs(initial.t - strapdown.t[0]) > 1e-6:
+        raise InputError(f"initial_state: t = {initial.t:.6f} s is not the first strapdown time "
+                         f"{strapdown.t[0]:.6f} s")
+
+
+# ------------------------------------------------------------------------- the estimator
+
+def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState,
+             frames: EarthFrames, options: EstimatorOptions | None = None) -> Estimate:
+    """The BET of one formulation from equivalent strapdown data and tracking (module docstring)."""
+    options = options or EstimatorOptions()
+    _check_inputs(strapdown, tracking, initial)
+    t = np.asarray(strapdown.t, float)
+    inputs = formulation_inputs(strapdown, options.formulation)
+    geometry = meas.StationGeometry.from_stations(tracking.stations)
+
+    # measurement rows inside the data span, each tied to its nearest sample (an epoch)
+    t_m = np.asarray(tracking.t, float)
+    inside = (t_m >= t[0]) & (t_m <= t[-1])
+    if not inside.any():
+        raise InputError(f"tracking: no measurement inside the strapdown span "
+                         f"[{t[0]:.3f}, {t[-1]:.3f}] s (tracking t = {t_m.min():.3f}…{t_m.max():.3f} s)")
+    rows = np.flatnonzero(inside)
+    rows = rows[np.argsort(t_m[rows], kind="stable")]
+    j = np.clip(np.searchsorted(t, t_m[rows]), 1, len(t) - 1)
+    j = np.where(np.abs(t[j - 1] - t_m[rows]) <= np.abs(t[j] - t_m[rows]), j - 1, j)
+    k0 = math.ceil(t[0] * options.epoch_rate_hz - 1e-9)
+    k1 = math.floor(t[-1] * options.epoch_rate_hz + 1e-9)
+    grid = np.arange(k0, k1 + 1) / options.epoch_rate_hz
+    g_idx = np.clip(np.searchsorted(t, grid), 0, len(t) - 1)
+    epoch_index = np.unique(np.concatenate([[0, len(t) - 1], g_idx, j]))
+    row_epoch = np.searchsorted(epoch_index, j)
+    kinds = np.asarray(tracking.kind, dtype=str)[rows]
+    stations = np.asarray(tracking.station, int)[rows]
+    z = np.asarray(tracking.value, float)[rows]
+    sigma = np.asarray(tracking.sigma, float)[rows]
+    dt_row = t_m[rows] - t[j]
+
+    layout = build_layout(options, len(tracking.stations.name), stations[kinds == "range"])
+    n = layout.n
+    term_sig = options.term_sigmas()
+
+    # a-priori values (kept fixed across iterations: MAP Gauss–Newton) and the nominal's
+    r_prior, v_prior, R_prior = initial.r_m50.copy(), initial.v_m50.copy(), inputs.q0_prior
+    r0, v0, R0 = r_prior.copy(), v_prior.copy(), R_prior
+    terms = np.zeros(15)
+    bias = np.zeros(layout.n_stations)
+    # platform orientation in M50 implied by the initial attitude (fixed relation to q0)
+    R_x0_P = (inputs.q0_prior.inv() * Rotation.from_matrix(np.asarray(strapdown.C_platform_m50).T))
+    P0_full = np.concatenate([np.full(3, options.prior_position_m ** 2),
+                              np.full(3, options.prior_velocity_mps ** 2),
+                              np.full(3, (options.prior_attitude_arcsec * ARCSEC) ** 2),
+                              *[np.full(3, term_sig[name] ** 2) for name in TERM_NAMES],
+                              np.full(layout.n_stations, options.prior_range_bias_m ** 2)])
+    P0 = np.diag(P0_full[layout.full_index])
+
+    history: list[float] = []
+    postfit_reject = np.zeros(len(rows), bool)
+    converged = False
+    for iteration in range(1, options.max_iterations + 1):
+        C_mp = (R0 * R_x0_P).as_matrix()
+        nominal = integrate(t, inputs.w_x, inputs.f_x, r0, v0, R0.as_quat(scalar_first=True), frames,
+                            C_m50_platform=C_mp, terms=ErrorTerms.from_vector(terms),
+                            gravity_degree=options.gravity_degree)
+        Phi_nn, Phi_ne = transition(nominal, C_mp, epoch_index, frames,
+                                    max_step_s=options.transition_step_s,
+                                    gravity_degree=options.gravity_degree)
+        Fs = _full_transitions(Phi_nn, Phi_ne, layout)
+        Qs = _process_noise(t[epoch_index], layout, options)
+        y_pre, H = _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames,
+                                   layout)
+        x0 = np.zeros(n)
+        full0 = np.concatenate([r_prior - r0, v_prior - v0, (R_prior * R0.inv()).as_rotvec(),
+                                -terms, -bias])
+        x0[:] = full0[layout.full_index]
+        forward = _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options,
+                           layout)
+        kf, Xs, Ps, innov, nis, accepted, reason = forward
+        xs, Pss, _, _ = kf.rts_smoother(Xs, Ps, Fs, Qs)
+        dx0 = xs[0, :, 0]
+        ratio = float(np.max(np.abs(dx0) / np.sqrt(np.diag(Pss[0]))))
+        history.append(ratio)
+        postfit = y_pre - np.einsum("ri,ri->r", H, xs[row_epoch, :, 0])
+        if ratio < options.convergence_sigma:
+            converged = True
+            break
+        # apply the smoothed correction at t0, re-integrate, re-linearize
+        full = np.zeros(N_NAV + 15 + layout.n_stations)
+        full[layout.full_index] = dx0
+        r0 = r0 + full[0:3]
+        v0 = v0 + full[3:6]
+        R0 = Rotation.from_rotvec(full[6:9]) * R0
+        terms = terms + full[9:24]
+        bias = bias + full[24:]
+        postfit_reject = np.abs(postfit) > options.gate_sigma * sigma
+        postfit_reject &= accepted | (reason == "post-fit")
+
+    residuals = Residuals(t=t_m[rows], station=stations, kind=kinds, value=z, sigma=sigma,
+                          innovation=innov, nis=nis, postfit=postfit, accepted=accepted,
+                          reason=reason)
+    return _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, terms, bias,
+                   C_mp, strapdown, residuals, iteration, converged, history)
+
+
+def _full_transitions(Phi_nn, Phi_ne, layout: StateLayout) -> np.ndarray:
+    """Φ per epoch on the active states (error terms and biases constant)."""
+    E = len(Phi_nn)
+    full_n = N_NAV + 15 + layout.n_stations
+    Phi = np.zeros((E, full_n, full_n))
+    Phi[:] = np.eye(full_n)
+    Phi[:, :N_NAV, :N_NAV] = Phi_nn
+    Phi[:, :N_NAV, N_NAV:N_NAV + 15] = Phi_ne
+    idx = layout.full_index
+    return np.ascontiguousarray(Phi[:, idx][:, :, idx])
+
+
+def _process_noise(t_epoch: np.ndarray, layout: StateLayout, options: EstimatorOptions) -> np.ndarray:
+    """Q per epoch: accelerometer VRW (double integrator), the position random walk of the
+    velocity quantization, angle random walk; Q[0] = 0."""
+    E = len(t_epoch)
+    dt = np.diff(t_epoch, prepend=t_epoch[0])
+    qa = (options.accel_noise_ug * 1e-6 * G0) ** 2 * 1.0            # m²/s³ (1-s average σ)
+    qr = (options.velocity_quantum_mps ** 2 / 12.0) * options.downlist_interval_s
+    qth = (options.gyro_random_drift_deg_rt_h * math.pi / 180.0 / 60.0) ** 2
+    full_n = N_NAV + 15 + layout.n_stations
+    Q = np.zeros((E, full_n, full_n))
+    eye = np.eye(3)
+    for a, b, val in ((0, 0, qa * dt ** 3 / 3.0 + qr * dt), (0, 3, qa * dt ** 2 / 2.0),
+                      (3, 0, qa * dt ** 2 / 2.0), (3, 3, qa * dt), (6, 6, qth * dt)):
+        Q[:, a:a + 3, b:b + 3] = val[:, None, None] * eye
+    idx = layout.full_index
+    return np.ascontiguousarray(Q[:, idx][:, :, idx])
+
+
+def _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames, layout):
+    """Pre-fit residuals y = z − h(nominal) − b̂ and H rows (R, n) on the active states.
+
+    The nominal is carried from its sample to the exact measurement time by a 2nd-order
+    Taylor step (|Δt| ≤ half a sample), and δr(t_m) = δr + Δt·δv."""
+    r = nominal.r[j]
+    v = nominal.v[j]
+    a = nominal.a_sf[j] + gravitation_m50(r, frames)
+    d = dt_row[:, None]
+    r_m = r + v * d + 0.5 * a * d * d
+    v_m = v + a * d
+    h, H6 = meas.predict_m50(kinds, stations, nominal.t[j] + dt_row, r_m, v_m, geometry, frames,
+                             jacobian=True)
+    y = meas.residual(kinds, z, h)
+    is_range = kinds == "range"
+    y = y - np.where(is_range, bias[stations], 0.0)
+    full_n = N_NAV + 15 + layout.n_stations
+    H = np.zeros((len(z), full_n))
+    H[:, 0:3] = H6[:, :3]
+    H[:, 3:6] = H6[:, 3:] + dt_row[:, None] * H6[:, :3]
+    rows = np.flatnonzero(is_range)
+    H[rows, N_NAV + 15 + stations[rows]] = 1.0
+    return y, np.ascontiguousarray(H[:, layout.full_index])
+
+
+def _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options, layout):
+    """filterpy forward pass, one scalar update per measurement row, NIS gating."""
+    n = len(x0)
+    kf = KalmanFilter(dim_x=n, dim_z=1)
+    kf.x = x0.reshape(n, 1).copy()
+    kf.P = P0.copy()
+    E = len(Fs)
+    Xs = np.zeros((E, n, 1))
+    Ps = np.zeros((E, n, n))
+    R = len(y_pre)
+    innov = np.full(R, np.nan)
+    nis = np.full(R, np.nan)
+    accepted = np.zeros(R, bool)
+    reason = np.full(R, "", dtype=object)
+    pos = [layout.position(i) for i in range(3)]
+    armed = False
+    gate2 = options.gate_sigma ** 2
+    arm2 = options.gate_arm_position_sigma_m ** 2
+    starts = np.searchsorted(row_epoch, np.arange(E + 1))
+    for e in range(E):
+        if e > 0:
+            kf.predict(F=Fs[e], Q=Qs[e])
+        for r in range(starts[e], starts[e + 1]):
+            h = H[r:r + 1]
+            PHt = kf.P @ h.T
+            s = (h @ PHt).item() + sigma[r] ** 2
+            nu = y_pre[r] - (h @ kf.x).item()
+            innov[r] = nu
+            nis[r] = nu * nu / s
+            if not armed:
+                armed = max(kf.P[p, p] for p in pos) < arm2
+            if postfit_reject[r]:
+                reason[r] = "post-fit"
+                continue
+            if armed and nis[r] > gate2:
+                reason[r] = "gate"
+                continue
+            kf.update(np.array([[y_pre[r]]]), R=np.array([[sigma[r] ** 2]]), H=h)
+            kf.P = 0.5 * (kf.P + kf.P.T)
+            accepted[r] = True
+        Xs[e] = kf.x
+        Ps[e] = kf.P
+    return kf, Xs, Ps, innov, nis, accepted, reason.astype(str)
+
+
+def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, terms, bias, C_mp,
+            strapdown, residuals, iterations, converged, history) -> Estimate:
+    """States on the epochs: nominal ⊕ filtered / smoothed corrections, with covariances."""
+    full_n = N_NAV + 15 + layout.n_stations
+    idx = layout.full_index
+    E = len(epoch_index)
+    t_e = nominal.t[epoch_index]
+    R_nom = Rotation.from_quat(nominal.q[epoch_index], scalar_first=True)
+    sig_q = options.velocity_quantum_mps / math.sqrt(12.0)
+    W_body = np.diag((np.asarray(options.attitude_noise_arcsec) * ARCSEC) ** 2)
+    C_x_b = inputs.C_x_body[epoch_index] if inputs.C_x_body is not None else None
+
+    def history_of(X, P) -> StateHistory:
+        full_x = np.zeros((E, full_n))
+        full_x[:, idx] = X[:, :, 0]
+        full_P = np.zeros((E, full_n, full_n))
+        full_P[:, idx[:, None], idx[None, :]] = P
+        R_x = Rotation.from_rotvec(full_x[:, 6:9]) * R_nom
+        R_b = R_x if C_x_b is None else R_x * C_x_b
+        Pn = full_P[:, :N_NAV, :N_NAV].copy()
+        if options.formulation == "classical_no_misalignment":
+            # the attitude is the gimbal attitude: its error is ε0 plus the drift, unestimated
+            grow = (options.prior_gyro_bias_deg_h * DEG_H * (t_e - t_e[0])) ** 2
+            Pn[:, 6:9, 6:9] = ((options.prior_attitude_arcsec * ARCSEC) ** 2 + grow)[:, None, None] * np.eye(3)
+        Pn[:, 3:6, 3:6] += sig_q ** 2 * np.eye(3)
+        C = R_b.as_matrix()
+        Pn[:, 6:9, 6:9] += C @ W_body @ np.transpose(C, (0, 2, 1))
+        return StateHistory(r_m50=nominal.r[epoch_index] + full_x[:, 0:3],
+                            v_m50=nominal.v[epoch_index] + full_x[:, 3:6],
+                            q_m50_body=R_b.as_quat(scalar_first=True), P=Pn)
+
+    smoothed = history_of(xs, Pss)
+    filtered = history_of(Xs, Ps)
+    full_x0 = np.zeros(full_n)
+    full_x0[idx] = xs[0, :, 0]
+    full_P0 = np.zeros((full_n, full_n))
+    full_P0[idx[:, None], idx[None, :]] = Pss[0]
+    sd = np.sqrt(np.diag(full_P0))
+    out_terms = {}
+    for b, name in enumerate(TERM_NAMES):
+        sl = slice(N_NAV + 3 * b, N_NAV + 3 * b + 3)
+        out_terms[name] = (terms[3 * b:3 * b + 3] + full_x0[sl], sd[sl])
+    # the platform misalignment ε0 in nominal-platform axes: C_M50_P' = exp([ε×])·C_M50_P
+    C_pm_nominal = np.asarray(strapdown.C_platform_m50, float)
+    if options.formulation == "classical_no_misalignment":
+        eps = np.zeros(3)
+        eps_sig = np.full(3, options.prior_attitude_arcsec * ARCSEC)
+    else:
+        R_mp_est = Rotation.from_rotvec(full_x0[6:9]) * Rotation.from_matrix(C_mp)
+        eps_m50 = (R_mp_est * Rotation.from_matrix(C_pm_nominal)).as_rotvec()
+        eps = C_pm_nominal @ eps_m50
+        eps_sig = np.sqrt(np.abs(np.diag(C_pm_nominal @ full_P0[6:9, 6:9] @ C_pm_nominal.T)))
+    out_terms["misalignment"] = (eps, eps_sig)
+    nb = layout.n_stations
+    bias_out = bias + full_x0[N_NAV + 15:]
+    return Estimate(formulation=options.formulation, t=t_e, smoothed=smoothed, filtered=filtered,
+                    terms=out_terms, range_bias_m=bias_out, range_bias_sigma_m=sd[N_NAV + 15:N_NAV + 15 + nb],
+                    residuals=residuals, iterations=iterations, converged=converged,
+                    history=history, options_json=json.dumps(options.model_dump(mode="json")))
+
+
+# ------------------------------------------------------------------------- files
+
+def read_inputs(path, tracking_path=None):
+    """Everything :func:`estimate` needs from result or flight files.
+
+    ``path`` holds ``/strapdown`` (or ``/imu/N``, then preprocessed with the default
+    options), ``/initial_state`` and the root attribute ``epoch_utc`` (``dut1_s``
+    optional); ``/tracking`` comes from ``tracking_path`` if given, else from ``path``.
+    Returns (strapdown, tracking, initial, frames)."""
+    from estimator.h5store import open_h5
+    from estimator.preprocess import preprocess
+    from estimator.records import PlatformData
+
+    with open_h5(path) as f:
+        if "epoch_utc" not in f.attrs:
+            raise InputError(f"{path}: missing root attribute epoch_utc (the time origin)")
+        frames = EarthFrames(str(f.attrs["epoch_utc"]), float(f.attrs.get("dut1_s", 0.0)))
+        if "strapdown" in f:
+            strapdown = StrapdownData.from_h5(f)
+        elif PlatformData.units_in(f):
+            strapdown = preprocess([PlatformData.from_h5(f, u) for u in PlatformData.units_in(f)]).strapdown
+        else:
+            raise InputError(f"{path}: no /strapdown and no /imu/N groups")
+        initial = InitialState.from_h5(f)
+        if tracking_path is None:
+            tracking = Tracking.from_h5(f)
+    if tracking_path is not None:
+        with open_h5(tracking_path) as f:
+            tracking = Tracking.from_h5(f)
+    return strapdown, tracking, initial, frames
