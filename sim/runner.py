@@ -39,15 +39,20 @@ def default_output(scenario: Scenario) -> Path:
     return Path("results") / f"{scenario.name}.h5"
 
 
-def run(scenario: Scenario, output: str | Path | None = None) -> RunResult:
-    """Run every stage of ``scenario``; write all groups and ``/summary`` atomically to ``output``."""
+def run(scenario: Scenario, output: str | Path | None = None, truth: Truth | None = None) -> RunResult:
+    """Run every stage of ``scenario``; write all groups and ``/summary`` atomically to ``output``.
+
+    ``truth``: an already flown truth of the same scenario (shared between runs whose
+    dispersions do not touch it); flown here when None."""
     output = Path(output) if output is not None else default_output(scenario)
     clock = {}
     start = time.perf_counter()
-    truth = fly(scenario)
-    clock["truth_s"] = time.perf_counter() - start
+    if truth is None:
+        truth = fly(scenario)
+        clock["truth_s"] = time.perf_counter() - start
+    start = time.perf_counter()
     sensors = sense(scenario, truth)
-    clock["sensors_s"] = time.perf_counter() - start - clock["truth_s"]
+    clock["sensors_s"] = time.perf_counter() - start
     mark = time.perf_counter()
     preprocessed = preprocess(sensors.imu, scenario.preprocess)
     clock["preprocess_s"] = time.perf_counter() - mark

@@ -19,6 +19,9 @@ refraction, station clock errors.
 
 from __future__ import annotations
 
+import math
+from typing import Literal
+
 import numpy as np
 from pydantic import Field, field_validator
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
@@ -46,6 +49,15 @@ class Station(StrictModel):
     range_sigma_m: float | None = Field(None, ge=0.0, description="overrides the section's value")
     angle_sigma_mrad: float | None = Field(None, ge=0.0, description="overrides the section's value")
     range_rate_sigma_m_s: float | None = Field(None, ge=0.0, description="overrides the section's value")
+    outages_s: list[tuple[float, float]] = Field([], description="[start, end] spans with no data from this station")
+
+    @field_validator("outages_s")
+    @classmethod
+    def _ordered(cls, spans):
+        for a, b in spans:
+            if not (math.isfinite(a) and math.isfinite(b) and b > a):
+                raise ValueError(f"outage [{a}, {b}] must be finite with end after start")
+        return spans
 
     def bias(self, kind: str) -> float:
         """Fixed bias of one kind, SI."""
@@ -69,6 +81,8 @@ class TrackingSettings(StrictModel):
     max_range_m: float | None = Field(None, gt=0.0)
     outlier_fraction: float = Field(0.0, ge=0.0, le=1.0)
     outlier_sigma_factor: float = Field(30.0, ge=0.0, description="outlier error σ in units of the row's σ")
+    outlier_mode: Literal["gaussian", "fixed"] = Field(
+        "gaussian", description="gaussian: N(0, (factor·σ)²) added; fixed: ±factor·σ exactly (random sign)")
 
     @field_validator("kinds")
     @classmethod
@@ -153,6 +167,9 @@ def simulate(settings: TrackingSettings, truth, frames: EarthFrames,
     visible = el >= np.radians(settings.elevation_mask_deg)
     if settings.max_range_m is not None:
         visible &= rng_geo <= settings.max_range_m
+    for s_index, st in enumerate(settings.stations):
+        for a, b in st.outages_s:
+            visible &= ~((S == s_index) & (t_all[T] >= a) & (t_all[T] <= b))
     T, S = T[visible], S[visible]
 
     # One row per visible (time, station) and kind.
@@ -171,7 +188,9 @@ def simulate(settings: TrackingSettings, truth, frames: EarthFrames,
     rng = np.random.default_rng(seed)
     noise = sigma * rng.standard_normal(len(row_t))
     outlier = rng.random(len(row_t)) < settings.outlier_fraction
-    outlier_error = np.where(outlier, settings.outlier_sigma_factor * sigma * rng.standard_normal(len(row_t)), 0.0)
+    draw = rng.standard_normal(len(row_t))
+    size = np.sign(draw) if settings.outlier_mode == "fixed" else draw
+    outlier_error = np.where(outlier, settings.outlier_sigma_factor * sigma * size, 0.0)
     error = bias + noise + outlier_error
     value = geometric + error
     az = row_kind == "azimuth"
