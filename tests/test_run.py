@@ -41,10 +41,26 @@ def test_json_summary_has_the_contract_keys_and_sane_values(run_json):
     assert s["rate_max_dps"] >= s["rate_rms_dps"] and s["accel_max_mg"] >= s["accel_rms_mg"]
 
 
+BET_KEYS = ("pos_rms_m", "pos_max_m", "vel_rms_mps", "vel_max_mps", "att_rms_deg", "att_max_deg",
+            "tracked_pos_rms_m", "tracked_vel_rms_mps", "tracked_att_rms_deg", "within_3sigma_fraction")
+
+
+def test_json_summary_has_the_estimator_contract_keys(run_json):
+    assert run_json["formulation"] == "hybrid"
+    for block in ("bet", "filter"):
+        for key in BET_KEYS:
+            value = run_json[block][key]
+            assert isinstance(value, float) and math.isfinite(value) and value >= 0.0, (block, key)
+        assert run_json[block]["pos_max_m"] >= run_json[block]["pos_rms_m"]
+        assert 0.0 <= run_json[block]["within_3sigma_fraction"] <= 1.0
+    assert run_json["timing"]["estimate_s"] > 0.0
+    assert run_json["converged"] is True
+
+
 def test_results_file_holds_every_stage_with_units(run_json, run_file):
     with h5py.File(run_file, "r") as f:
         for group in ("truth", "imu/1", "imu/2", "imu/3", "acip", "tracking", "strapdown",
-                      "preprocess", "sensor_errors"):
+                      "preprocess", "sensor_errors", "initial_state", "estimate/hybrid"):
             assert group in f, group
         assert f.attrs["epoch_utc"] == "1981-04-14T17:42:30"
         assert "truth:" in f.attrs["scenario_yaml"]
