@@ -159,6 +159,16 @@ class Estimate:
                    history=json.loads(g.attrs.get("history_json", "[]")),
                    options_json=str(g.attrs.get("options_json", "{}")))
 
+    def corrections(self):
+        """The solved gyro bias, accelerometer bias and scale factor as the preprocessor's
+        eq. 4–5 corrections (:class:`estimator.preprocess.Corrections`). The g- and
+        g²-sensitive drift have no preprocessor counterpart and are left out."""
+        from estimator.preprocess import Corrections
+        zero = (np.zeros(3), np.zeros(3))
+        return Corrections(platform_drift=self.terms.get("gyro_bias", zero)[0],
+                           accel_bias=self.terms.get("accel_bias", zero)[0],
+                           accel_scale=self.terms.get("accel_scale", zero)[0])
+
     @staticmethod
     def formulations_in(parent: h5py.Group) -> list[str]:
         return sorted(parent["estimate"].keys()) if "estimate" in parent else []
