@@ -155,6 +155,36 @@ def cmd_estimate(args) -> int:
     return 0
 
 
+def cmd_montecarlo(args) -> int:
+    import json
+    from sim.montecarlo import montecarlo, run_scenario
+    scenario = _scenario(args)
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers {args.workers}: must be at least 1")
+    if args.run is not None:
+        from sim.runner import run, summary_table
+        if args.run < 0:
+            raise InputError(f"--run {args.run}: run indices start at 0")
+        one = run_scenario(scenario, args.run)
+        output = args.output or Path("results") / f"{scenario.name}_run{args.run}.h5"
+        result = run(one, output)
+        print(json.dumps(result.summary) if args.json else summary_table(result.summary))
+        return 0
+    output = args.output or Path("results") / f"{scenario.name}_mc.h5"
+    stats = montecarlo(scenario, args.n, output, workers=args.workers, scheduler=args.scheduler,
+                       force=args.force, progress=not args.no_progress)
+    if args.json:
+        print(json.dumps(stats))
+    else:
+        b = stats["bet"]
+        print(f"wrote {output}: {stats['runs']} runs; σ-ratio (MC rms / formal) "
+              + ", ".join(f"{g} {v:.3f}" for g, v in stats["sigma_ratio"].items())
+              + f"; average NEES in its 95 % band at {stats['nees_in_band_fraction']:.1%} of the epochs")
+        print(f"BET tracked-arc position rms: mean {b['tracked_pos_rms_m']['mean']:.2f} m, "
+              f"p95 {b['tracked_pos_rms_m']['p95']:.2f} m; whole entry mean {b['pos_rms_m']['mean']:.1f} m")
+    return 0
+
+
 def cmd_figures(args) -> int:
     from sim.report import make_figures
     for path in make_figures(args.results, args.outdir):
@@ -214,6 +244,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     p.set_defaults(func=cmd_estimate)
 
+    p = with_scenario(sub.add_parser("montecarlo", help="N runs on dask; statistics; resumable"))
+    p.add_argument("-n", type=int, default=100, help="number of runs (default 100)")
+    grp = p.add_mutually_exclusive_group()
+    grp.add_argument("--workers", type=int, help="LocalCluster worker processes (default 2)")
+    grp.add_argument("--scheduler", help="address of an existing dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("-o", "--output", type=Path, default=None,
+                   help="results HDF5 file (default results/<scenario>_mc.h5)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--force", action="store_true", help="replace results of another scenario/seed/overrides")
+    p.add_argument("--run", type=int, default=None, metavar="K",
+                   help="run only run K, as bet run would (writes a single-run file)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(func=cmd_montecarlo)
+
     p = sub.add_parser("figures", help="the paper's Figs. 3–8 (PNG) from a `bet run` results file")
     p.add_argument("results", type=Path, help="results HDF5 file from bet run")
     p.add_argument("-o", "--outdir", type=Path, default=Path("results/figures"),
@@ -222,8 +266,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminate(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
+    import signal
     args = build_parser().parse_args(argv)
+    if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, _terminate)     # SIGTERM cleans up like Ctrl-C
     try:
         return args.func(args)
     except InputError as exc:

@@ -40,11 +40,20 @@ def default_output(scenario: Scenario) -> Path:
 
 
 def run(scenario: Scenario, output: str | Path | None = None, truth: Truth | None = None) -> RunResult:
-    """Run every stage of ``scenario``; write all groups and ``/summary`` atomically to ``output``.
+    """Run every stage of ``scenario`` (:func:`execute`); write all groups and the summary
+    atomically to ``output`` (default ``results/<scenario>.h5``)."""
+    output = Path(output) if output is not None else default_output(scenario)
+    result = execute(scenario, truth)
+    result.summary["output"] = str(output)
+    write(result, scenario, output)
+    return result
+
+
+def execute(scenario: Scenario, truth: Truth | None = None) -> RunResult:
+    """Truth → sensors → preprocess → estimate → score, in memory (nothing written).
 
     ``truth``: an already flown truth of the same scenario (shared between runs whose
     dispersions do not touch it); flown here when None."""
-    output = Path(output) if output is not None else default_output(scenario)
     clock = {}
     start = time.perf_counter()
     if truth is None:
@@ -84,17 +93,20 @@ def run(scenario: Scenario, output: str | Path | None = None, truth: Truth | Non
         true_bias = np.array([st.range_bias_m for st in scenario.sensors.tracking.stations])
         summary["terms"] = score_terms(est, sensors.errors.get("platform_imu", {}), unit, true_bias)
     summary["timing"] = {k: round(v, 3) for k, v in clock.items()}
-    summary["output"] = str(output)
-    with results_file(output, scenario) as f:
-        truth.to_h5(f)
-        sensors.to_h5(f)
-        preprocessed.strapdown.to_h5(f)
-        write_report(f, preprocessed, scenario.preprocess)
-        if est is not None:
-            initial.to_h5(f)
-            est.to_h5(f)
-        f.attrs["summary_json"] = json.dumps(summary)
     return RunResult(truth, sensors, preprocessed, est, initial, summary)
+
+
+def write(result: RunResult, scenario: Scenario, output: str | Path) -> None:
+    """Every group of one run into ``output``, atomically."""
+    with results_file(output, scenario) as f:
+        result.truth.to_h5(f)
+        result.sensors.to_h5(f)
+        result.preprocessed.strapdown.to_h5(f)
+        write_report(f, result.preprocessed, scenario.preprocess)
+        if result.estimate is not None:
+            result.initial.to_h5(f)
+            result.estimate.to_h5(f)
+        f.attrs["summary_json"] = json.dumps(result.summary)
 
 
 def summary_table(summary: dict) -> str:

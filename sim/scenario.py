@@ -16,6 +16,7 @@ from estimator.errors import InputError
 from estimator.frames import parse_epoch_utc
 from estimator.filter import EstimatorOptions
 from estimator.preprocess import PreprocessOptions
+from sim.montecarlo import MonteCarloSettings
 from sim.schema import StrictModel
 from sim.sensors import SensorSettings
 from sim.truth import TruthSettings
@@ -33,6 +34,7 @@ class Scenario(StrictModel):
     sensors: SensorSettings = SensorSettings()
     preprocess: PreprocessOptions = PreprocessOptions()
     estimate: EstimatorOptions = EstimatorOptions()
+    montecarlo: MonteCarloSettings = MonteCarloSettings()
 
     @field_validator("epoch_utc")
     @classmethod

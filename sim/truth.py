@@ -117,6 +117,9 @@ class TruthSettings(StrictModel):
     guidance_period_s: float = Field(0.1, gt=0.0, le=2.0,
                                      description="guidance cycle (rounded to whole steps)")
     entry_interface: EntryInterface
+    atmosphere_delta_t_k: float = Field(0.0, ge=-100.0, le=100.0, allow_inf_nan=False,
+                                        description="temperature bias of the standard atmosphere, K "
+                                                    "(JSBSim atmosphere/delta-T; density scales by T/(T+ΔT))")
     alpha_schedule: AlphaSchedule
     bank: BankProfile
     end: EndCondition
@@ -341,6 +344,7 @@ def fly(scenario) -> Truth:
     pm = fdm.get_property_manager()
     node = pm.get_node
     fdm["fcs/bank-rate-limit-rad_sec"] = guidance.roll_rate_rad_s
+    fdm["atmosphere/delta-T"] = 1.8 * s.atmosphere_delta_t_k          # Rankine
     alpha0 = math.radians(ei.alpha_deg) if ei.alpha_deg is not None else None
     # The initial α follows the schedule at the initial Mach (two passes: Mach needs the IC).
     _set_initial_conditions(fdm, ei, alpha0 if alpha0 is not None else guidance.alpha(30.0))

@@ -1,0 +1,341 @@
+"""Monte Carlo: N runs of one scenario on dask.distributed, committed run by run, resumable.
+
+Run k is the scenario with seed s_k = :func:`run_seed` (master seed, k): every sensor
+error, the radar noise and the a-priori state are drawn anew from it (their own streams,
+``sim.sensors.seeds``, ``sim.estimation.prior_seed``), so ``bet run SCENARIO --set
+seed=s_k`` reproduces run k alone. With ``montecarlo.disperse`` the entry state and/or the
+atmosphere's temperature bias are drawn too (stream 4 of s_k) and JSBSim flies per run
+(``bet montecarlo … --run K`` reproduces it); otherwise the truth is flown once and
+shared with the workers.
+
+Engine: a dask ``LocalCluster`` of K worker processes, or an existing scheduler. The
+parent is the only writer: each finished run goes to its own file
+``<output>.runs/run-<k>.h5`` (atomic rename) before the next is reported, so a kill at
+any moment loses nothing that had finished; the same command resumes. When every run is
+in, the statistics and all runs are written to ``<output>`` (atomic) and the run files
+are removed. What a run stores (``RUN_FIELDS``): the BET's and the filter's errors and
+formal σ per axis on the 1 Hz epochs, their 9-state NEES, the run summary (drawn error
+terms included) — not the 120 Hz truth.
+
+Statistics (Bar-Shalom, Li & Kirubarajan, *Estimation with Applications to Tracking and
+Navigation*, §5.4): σ-ratio per state group = Monte Carlo rms error / rms formal σ (1 for
+a consistent filter); the average NEES over N runs per epoch against the two-sided 95 %
+band χ²(9N)/N; the mean, median and 95th percentile of every ``bet`` / ``filter`` key.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import math
+import shutil
+import time
+from pathlib import Path
+from typing import Literal
+
+import h5py
+import numpy as np
+import yaml
+from pydantic import Field
+from scipy.stats import chi2
+
+from estimator.errors import InputError
+from estimator.h5store import atomic_h5, write_array
+from sim.schema import StrictModel
+
+GROUPS = {"pos": slice(0, 3), "vel": slice(3, 6), "att": slice(6, 9)}
+RUN_FIELDS = ("t", "bet_error", "bet_sigma", "bet_nees", "filter_error", "filter_sigma", "filter_nees")
+FORMAT = "bet-montecarlo-1"
+
+
+class MonteCarloSettings(StrictModel):
+    """The ``montecarlo`` section of a scenario: what is dispersed besides the sensors
+    (which always are), with the 1σ of each dispersion."""
+
+    disperse: list[Literal["entry_state", "atmosphere"]] = []
+    entry_altitude_m: float = Field(500.0, ge=0.0)
+    entry_speed_mps: float = Field(5.0, ge=0.0)
+    entry_flight_path_deg: float = Field(0.02, ge=0.0)
+    entry_heading_deg: float = Field(0.05, ge=0.0)
+    entry_latitude_deg: float = Field(0.02, ge=0.0)
+    entry_longitude_deg: float = Field(0.02, ge=0.0)
+    atmosphere_delta_t_k: float = Field(5.0, ge=0.0, description="1σ of the temperature bias")
+
+
+# ------------------------------------------------------------------------- one run
+
+def run_seed(master_seed: int, k: int) -> int:
+    """The scenario seed of run k: 63 bits of ``SeedSequence(master, spawn_key=(k,))``."""
+    word = np.random.SeedSequence(master_seed, spawn_key=(k,)).generate_state(2, np.uint32)
+    return int((int(word[0]) << 31) ^ int(word[1]))
+
+
+def run_scenario(scenario, k: int):
+    """Scenario of run k: its seed, and the dispersed truth fields when asked for."""
+    seed = run_seed(scenario.seed, k)
+    mc = scenario.montecarlo
+    data = scenario.model_dump(mode="json")
+    data["seed"] = seed
+    if mc.disperse:
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(4,)))
+        z = rng.standard_normal(7)           # always drawn: a term's σ never shifts another's draw
+        ei = data["truth"]["entry_interface"]
+        if "entry_state" in mc.disperse:
+            ei["altitude_m"] += mc.entry_altitude_m * z[0]
+            ei["speed_mps"] += mc.entry_speed_mps * z[1]
+            ei["flight_path_deg"] += mc.entry_flight_path_deg * z[2]
+            ei["heading_deg"] += mc.entry_heading_deg * z[3]
+            ei["latitude_deg"] += mc.entry_latitude_deg * z[4]
+            ei["longitude_deg"] += mc.entry_longitude_deg * z[5]
+        if "atmosphere" in mc.disperse:
+            data["truth"]["atmosphere_delta_t_k"] += mc.atmosphere_delta_t_k * z[6]
+    return type(scenario).model_validate(data)
+
+
+def simulate_run(scenario_yaml: str, k: int, truth=None) -> dict:
+    """Run k of the scenario (a worker task): what the statistics need, as plain arrays."""
+    from sim.runner import execute
+    from sim.scenario import Scenario
+    from sim.score import estimate_errors
+    scenario = run_scenario(Scenario.model_validate(yaml.safe_load(scenario_yaml)), k)
+    result = execute(scenario, truth)
+    est = result.estimate
+    if est is None:
+        raise InputError("montecarlo: the scenario has no tracking, so there is no estimate to score")
+    on_grid = np.abs(est.t - np.round(est.t)) < 1e-6          # the common 1 Hz epochs
+    t = est.t[on_grid]
+    record = {"k": k, "seed": scenario.seed, "t": t}
+    for name, history in (("bet", est.smoothed), ("filter", est.filtered)):
+        err = estimate_errors(history, est.t, result.truth)
+        e = np.concatenate([err["pos"], err["vel"], err["att"]], axis=1)[on_grid]
+        P = history.P[on_grid]
+        record[f"{name}_error"] = e
+        record[f"{name}_sigma"] = np.sqrt(np.einsum("eii->ei", P))
+        record[f"{name}_nees"] = np.einsum("ei,ei->e", e, np.linalg.solve(P, e[..., None])[..., 0])
+    summary = dict(result.summary)
+    timing = summary.pop("timing")
+    record["summary_json"] = json.dumps(summary, sort_keys=True)
+    record["timing_json"] = json.dumps(timing, sort_keys=True)
+    return record
+
+
+# ------------------------------------------------------------------------- storage
+
+def _write_record(g: h5py.Group, record: dict) -> None:
+    g.attrs["k"] = record["k"]
+    g.attrs["seed"] = record["seed"]
+    g.attrs["summary_json"] = record["summary_json"]
+    g.attrs["timing_json"] = record["timing_json"]
+    write_array(g, "t", record["t"], "s")
+    for name in ("bet", "filter"):
+        write_array(g, f"{name}_error", record[f"{name}_error"], "m, m/s, rad",
+                    description="true − estimated [r, v, θ] per M50 axis")
+        write_array(g, f"{name}_sigma", record[f"{name}_sigma"], "m, m/s, rad",
+                    description="formal 1σ per axis")
+        write_array(g, f"{name}_nees", record[f"{name}_nees"], "1", description="9-state NEES")
+
+
+def _read_record(g: h5py.Group, where: str) -> dict:
+    try:
+        record = {"k": int(g.attrs["k"]), "seed": int(g.attrs["seed"]),
+                  "summary_json": str(g.attrs["summary_json"]), "timing_json": str(g.attrs["timing_json"])}
+        for name in RUN_FIELDS:
+            record[name] = g[name][()]
+    except (KeyError, OSError, ValueError) as exc:
+        raise InputError(f"{where}: damaged run record ({exc.__class__.__name__}: {exc})") from None
+    n = len(record["t"])
+    for name in RUN_FIELDS[1:]:
+        if len(record[name]) != n:
+            raise InputError(f"{where}: damaged run record ({name} has {len(record[name])} rows, t has {n})")
+    return record
+
+
+class RunStore:
+    """Finished runs: ``<output>.runs/run-<k>.h5`` (one atomic file each) and, after a
+    completed Monte Carlo, the runs inside ``<output>`` itself. Refuses a store of
+    another scenario, seed or overrides unless ``force``."""
+
+    def __init__(self, output: Path, identity: str, force: bool):
+        self.output = Path(output)
+        self.dir = self.output.with_name(self.output.name + ".runs")
+        self.identity = identity
+        self.done: dict[int, dict] = {}
+        if force:
+            with contextlib.suppress(FileNotFoundError):
+                shutil.rmtree(self.dir)
+        if self.output.exists() and not force:
+            self._load_output()
+        self.dir.mkdir(parents=True, exist_ok=True)
+        manifest = self.dir / "identity.yaml"
+        if manifest.exists():
+            if manifest.read_text() != identity:
+                raise InputError(f"{self.dir}: holds runs of another scenario, seed or overrides "
+                                 f"(use --force to discard them)")
+        else:
+            tmp = manifest.with_name(manifest.name + ".tmp")
+            tmp.write_text(identity)
+            tmp.replace(manifest)
+        for stale in self.dir.glob("*.tmp"):          # a killed writer's leftovers
+            stale.unlink()
+        for path in sorted(self.dir.glob("run-*.h5")):
+            try:
+                with h5py.File(path, "r") as f:
+                    record = _read_record(f, str(path))
+            except OSError as exc:
+                raise InputError(f"{path}: damaged run file ({exc.__class__.__name__}); "
+                                 f"delete it to run it again") from None
+            self.done[record["k"]] = record
+
+    def _load_output(self) -> None:
+        try:
+            f = h5py.File(self.output, "r")
+        except OSError:
+            raise InputError(f"{self.output}: exists but is not a readable HDF5 file "
+                             f"(not overwritten; move it away or use --force)") from None
+        with f:
+            if f.attrs.get("format") != FORMAT:
+                raise InputError(f"{self.output}: exists and is not a Monte Carlo results file "
+                                 f"(not overwritten; use --force to replace it)")
+            if str(f.attrs.get("scenario_yaml")) != self.identity:
+                raise InputError(f"{self.output}: holds a Monte Carlo of another scenario, seed or "
+                                 f"overrides (not overwritten; use --force to replace it)")
+            for key in f["montecarlo/runs"]:
+                self.done[int(key)] = _read_record(f[f"montecarlo/runs/{key}"], f"{self.output} run {key}")
+
+    def commit(self, record: dict) -> None:
+        """Write one finished run to its own file, atomically."""
+        path = self.dir / f"run-{record['k']:06d}.h5"
+        with atomic_h5(path) as f:
+            _write_record(f, record)
+        self.done[record["k"]] = record
+
+    def finish(self, scenario, n: int, stats: dict) -> None:
+        """All runs and the statistics into ``output`` (atomic); the run files removed."""
+        from sim.results import stamp
+        with atomic_h5(self.output) as f:
+            stamp(f, scenario)
+            f.attrs["format"] = FORMAT
+            f.attrs["runs"] = n
+            g = f.require_group("montecarlo")
+            g.attrs["statistics_json"] = json.dumps(stats["json"], sort_keys=True)
+            for k in range(n):
+                _write_record(g.require_group(f"runs/{k}"), self.done[k])
+            sg = g.require_group("statistics")
+            for name, (value, units, description) in stats["arrays"].items():
+                write_array(sg, name, value, units, description=description)
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+# ------------------------------------------------------------------------- statistics
+
+def _percentiles(values: list[float]) -> dict:
+    a = np.asarray([v for v in values if v is not None and math.isfinite(v)], float)
+    if len(a) == 0:
+        return {"mean": None, "p50": None, "p95": None}
+    return {"mean": float(a.mean()), "p50": float(np.percentile(a, 50)), "p95": float(np.percentile(a, 95))}
+
+
+def statistics(records: list[dict]) -> dict:
+    """Across runs: σ-ratios, average NEES against its 95 % band, key distributions."""
+    n = len(records)
+    t0 = max(r["t"][0] for r in records)
+    t1 = min(r["t"][-1] for r in records)
+    grid = np.arange(math.ceil(t0 - 1e-6), math.floor(t1 + 1e-6) + 1.0)
+
+    def on_grid(r, name):
+        idx = np.searchsorted(r["t"], grid)
+        return r[name][idx]
+
+    out_json: dict = {"runs": n}
+    arrays: dict = {"t": (grid, "s", "common 1 Hz grid")}
+    lo, hi = chi2.ppf([0.025, 0.975], 9 * n) / n
+    for name in ("bet", "filter"):
+        err = np.stack([on_grid(r, f"{name}_error") for r in records])      # (N, E, 9)
+        sig = np.stack([on_grid(r, f"{name}_sigma") for r in records])
+        nees = np.stack([on_grid(r, f"{name}_nees") for r in records]).mean(axis=0)
+        ratio = {}
+        for group, sl in GROUPS.items():
+            e2 = np.sum(err[..., sl] ** 2, axis=-1)              # (N, E)
+            s2 = np.sum(sig[..., sl] ** 2, axis=-1)
+            ratio[group] = float(np.sqrt(e2.mean() / s2.mean()))
+            arrays[f"{name}_rms_error_{group}"] = (np.sqrt(e2.mean(axis=0)), "m, m/s or rad",
+                                                   "Monte Carlo rms of the 3-axis error per epoch")
+            arrays[f"{name}_rms_sigma_{group}"] = (np.sqrt(s2.mean(axis=0)), "m, m/s or rad",
+                                                   "rms over runs of the RSS formal 1σ per epoch")
+        arrays[f"{name}_nees_mean"] = (nees, "1", "average 9-state NEES over the runs per epoch")
+        inside = float(np.mean((nees >= lo) & (nees <= hi)))
+        key = "" if name == "bet" else "filter_"
+        out_json[f"{key}sigma_ratio"] = ratio
+        out_json[f"{key}nees_in_band_fraction"] = inside
+        summaries = [json.loads(r["summary_json"]) for r in records]
+        keys = [k for k, v in summaries[0][name].items() if isinstance(v, (int, float)) or v is None]
+        out_json[name] = {k: _percentiles([s[name].get(k) for s in summaries]) for k in keys}
+    out_json["nees_band"] = [float(lo), float(hi)]
+    out_json["epochs"] = int(len(grid))
+    return {"json": out_json, "arrays": arrays}
+
+
+# ------------------------------------------------------------------------- the engine
+
+def connect(workers: int | None, scheduler: str | None):
+    """A dask Client: a LocalCluster of ``workers`` processes, or the given scheduler
+    (InputError within 10 s if unreachable)."""
+    import logging
+
+    from dask.distributed import Client, LocalCluster
+    if scheduler:
+        try:
+            return Client(scheduler, timeout="10s"), None
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"--scheduler {scheduler}: cannot connect ({exc.__class__.__name__})") from None
+    cluster = LocalCluster(n_workers=workers or 2, threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=logging.ERROR)
+    return Client(cluster), cluster
+
+
+def montecarlo(scenario, n: int, output: Path, *, workers: int | None = None,
+               scheduler: str | None = None, force: bool = False, progress: bool = True) -> dict:
+    """N runs of ``scenario`` (module docstring); returns the statistics JSON (with timing)."""
+    from dask.distributed import as_completed
+    from tqdm import tqdm
+    if n < 1:
+        raise InputError(f"-n {n}: the number of runs must be at least 1")
+    start = time.perf_counter()
+    identity = scenario.to_yaml()
+    store = RunStore(output, identity, force)
+    todo = [k for k in range(n) if k not in store.done]
+    clock = {"resumed_runs": n - len(todo)}
+    if todo:
+        client, cluster = connect(workers, scheduler)
+        try:
+            truth = None
+            if not scenario.montecarlo.disperse:
+                from sim.truth import fly
+                mark = time.perf_counter()
+                truth = client.scatter(fly(scenario), broadcast=True)
+                clock["truth_s"] = round(time.perf_counter() - mark, 3)
+            tag = hashlib.sha1(identity.encode()).hexdigest()[:12]
+            futures = [client.submit(simulate_run, identity, k, truth, key=f"bet-run-{tag}-{k}")
+                       for k in todo]
+            bar = tqdm(total=n, initial=n - len(todo), desc="runs", unit="run", disable=not progress,
+                       dynamic_ncols=True)
+            with bar:
+                for future in as_completed(futures):
+                    store.commit(future.result())
+                    bar.update(1)
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    records = [store.done[k] for k in range(n)]
+    stats = statistics(records)
+    store.finish(scenario, n, stats)
+    runs_timing = [json.loads(r["timing_json"]) for r in records]
+    clock["wall_s"] = round(time.perf_counter() - start, 3)
+    clock["per_run_s"] = {k: round(float(np.mean([t.get(k, 0.0) for t in runs_timing])), 3)
+                          for k in runs_timing[0]}
+    result = dict(stats["json"])
+    result["timing"] = clock
+    result["output"] = str(output)
+    return result
