@@ -282,6 +282,7 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     history: list[float] = []
     postfit_reject = np.zeros(len(rows), bool)
     converged = False
+    Qs = _process_noise(t[epoch_index], layout, options)      # the same every iteration
     for iteration in range(1, options.max_iterations + 1):
         C_mp = (R0 * R_x0_P).as_matrix()
         nominal = integrate(t, inputs.w_x, inputs.f_x, r0, v0, R0.as_quat(scalar_first=True), frames,
@@ -291,7 +292,6 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
                                     max_step_s=options.transition_step_s,
                                     gravity_degree=options.gravity_degree)
         Fs = _full_transitions(Phi_nn, Phi_ne, layout)
-        Qs = _process_noise(t[epoch_index], layout, options)
         y_pre, H = _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames,
                                    layout)
         x0 = np.zeros(n)
@@ -330,13 +330,17 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
 def _full_transitions(Phi_nn, Phi_ne, layout: StateLayout) -> np.ndarray:
     """Φ per epoch on the active states (error terms and biases constant)."""
     E = len(Phi_nn)
-    full_n = N_NAV + 15 + layout.n_stations
-    Phi = np.zeros((E, full_n, full_n))
-    Phi[:] = np.eye(full_n)
-    Phi[:, :N_NAV, :N_NAV] = Phi_nn
-    Phi[:, :N_NAV, N_NAV:N_NAV + 15] = Phi_ne
     idx = layout.full_index
-    return np.ascontiguousarray(Phi[:, idx][:, :, idx])
+    n = len(idx)
+    # only the navigation rows differ from the identity: fill those from [Φ_nn Φ_ne 0]
+    top = np.zeros((E, N_NAV, N_NAV + 15 + layout.n_stations))
+    top[:, :, :N_NAV] = Phi_nn
+    top[:, :, N_NAV:N_NAV + 15] = Phi_ne
+    nav = np.flatnonzero(idx < N_NAV)
+    Phi = np.zeros((E, n, n))
+    Phi[:, np.arange(n), np.arange(n)] = 1.0
+    Phi[:, nav, :] = top[:, idx[nav][:, None], idx[None, :]]
+    return Phi
 
 
 def _process_noise(t_epoch: np.ndarray, layout: StateLayout, options: EstimatorOptions) -> np.ndarray:
@@ -347,14 +351,17 @@ def _process_noise(t_epoch: np.ndarray, layout: StateLayout, options: EstimatorO
     qa = (options.accel_noise_ug * 1e-6 * G0) ** 2 * 1.0            # m²/s³ (1-s average σ)
     qr = (options.velocity_quantum_mps ** 2 / 12.0) * options.downlist_interval_s
     qth = (options.gyro_random_drift_deg_rt_h * math.pi / 180.0 / 60.0) ** 2
-    full_n = N_NAV + 15 + layout.n_stations
-    Q = np.zeros((E, full_n, full_n))
+    Q_nav = np.zeros((E, N_NAV, N_NAV))
     eye = np.eye(3)
     for a, b, val in ((0, 0, qa * dt ** 3 / 3.0 + qr * dt), (0, 3, qa * dt ** 2 / 2.0),
                       (3, 0, qa * dt ** 2 / 2.0), (3, 3, qa * dt), (6, 6, qth * dt)):
-        Q[:, a:a + 3, b:b + 3] = val[:, None, None] * eye
+        Q_nav[:, a:a + 3, b:b + 3] = val[:, None, None] * eye
+    # only the navigation block is nonzero
     idx = layout.full_index
-    return np.ascontiguousarray(Q[:, idx][:, :, idx])
+    nav = np.flatnonzero(idx < N_NAV)
+    Q = np.zeros((E, len(idx), len(idx)))
+    Q[:, nav[:, None], nav[None, :]] = Q_nav[:, idx[nav][:, None], idx[nav][None, :]]
+    return Q
 
 
 def _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames, layout):
@@ -386,6 +393,7 @@ def _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options
     """filterpy forward pass, one scalar update per measurement row, NIS gating."""
     n = len(x0)
     kf = KalmanFilter(dim_x=n, dim_z=1)
+    kf.inv = _inv_1x1          # scalar updates: S is 1×1 (np.linalg.inv costs ~10 µs a call)
     kf.x = x0.reshape(n, 1).copy()
     kf.P = P0.copy()
     E = len(Fs)
@@ -400,31 +408,50 @@ def _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options
     armed = False
     gate2 = options.gate_sigma ** 2
     arm2 = options.gate_arm_position_sigma_m ** 2
-    starts = np.searchsorted(row_epoch, np.arange(E + 1))
+    starts = np.searchsorted(row_epoch, np.arange(E + 1)).tolist()
+    # per-row Python scalars and views, made once; F, Q and R are handed to filterpy as
+    # its attributes (predict/update use them when not passed: the same arrays, less checking)
+    R2 = (sigma ** 2).reshape(R, 1, 1)
+    r2 = (sigma ** 2).tolist()
+    ys = y_pre.tolist()
+    skip = postfit_reject.tolist()
+    Hr = [H[r:r + 1] for r in range(R)]
+    dot = np.dot
     for e in range(E):
         if e > 0:
-            kf.predict(F=Fs[e], Q=Qs[e])
+            kf.F = Fs[e]
+            kf.Q = Qs[e]
+            kf.predict()
         for r in range(starts[e], starts[e + 1]):
-            h = H[r:r + 1]
-            PHt = kf.P @ h.T
-            s = (h @ PHt).item() + sigma[r] ** 2
-            nu = y_pre[r] - (h @ kf.x).item()
+            h = Hr[r]
+            P = kf.P
+            s = dot(h, dot(P, h.T)).item() + r2[r]
+            nu = ys[r] - dot(h, kf.x).item()
             innov[r] = nu
-            nis[r] = nu * nu / s
+            q = nu * nu / s
+            nis[r] = q
             if not armed:
-                armed = max(kf.P[p, p] for p in pos) < arm2
-            if postfit_reject[r]:
+                armed = max(P[p, p] for p in pos) < arm2
+            if skip[r]:
                 reason[r] = "post-fit"
                 continue
-            if armed and nis[r] > gate2:
+            if armed and q > gate2:
                 reason[r] = "gate"
                 continue
-            kf.update(np.array([[y_pre[r]]]), R=np.array([[sigma[r] ** 2]]), H=h)
-            kf.P = 0.5 * (kf.P + kf.P.T)
+            kf.R = R2[r]
+            kf.update(ys[r], H=h)
+            P = kf.P + kf.P.T           # symmetrize: 0.5·(P + Pᵀ), one temporary
+            P *= 0.5
+            kf.P = P
             accepted[r] = True
         Xs[e] = kf.x
         Ps[e] = kf.P
     return kf, Xs, Ps, innov, nis, accepted, reason.astype(str)
+
+
+def _inv_1x1(S: np.ndarray) -> np.ndarray:
+    """Inverse of a 1×1 innovation covariance (``KalmanFilter.inv`` for scalar updates)."""
+    return 1.0 / S
 
 
 def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, terms, bias, C_mp,
