@@ -78,23 +78,30 @@ class EstimatorOptions(BaseModel):
     gravity_degree: Literal[2, 3, 4] = 2
     prior_position_m: float = Field(1000.0, gt=0.0)
     prior_velocity_mps: float = Field(1.0, gt=0.0)
-    prior_attitude_arcsec: float = Field(36.0, gt=0.0, description="initial misalignment ε0")
-    prior_gyro_bias_deg_h: float = Field(0.022, ge=0.0)
-    prior_accel_bias_ug: float = Field(10.0, ge=0.0)
-    prior_accel_scale_ppm: float = Field(100.0, ge=0.0)
-    prior_gyro_g_sensitive_deg_h_g: float = Field(0.025, ge=0.0)
-    prior_gyro_g2_sensitive_deg_h_g2: float = Field(0.025, ge=0.0)
-    prior_range_bias_m: float = Field(10.0, ge=0.0, description="per station; 0: not estimated")
-    accel_noise_ug: float = Field(5.0, ge=0.0, description="1σ of the 1-s average acceleration (VRW)")
-    gyro_random_drift_deg_rt_h: float = Field(0.0, ge=0.0, description="angle random walk")
-    velocity_quantum_mps: float = Field(0.01, ge=0.0, description="accumulator count (white velocity error)")
-    downlist_interval_s: float = Field(1.0, gt=0.0, description="platform sample spacing")
-    attitude_noise_arcsec: Vec3 = Field(
-        (18.9, 13.3, 13.3), description="white attitude error of the resolver attitude, body axes "
+    # The sensor-error priors and noise: None = unset, resolved (:meth:`resolve`) from the
+    # caller's defaults (bet run: the scenario's sensors) or else Table 1 (SENSOR_DEFAULTS).
+    prior_attitude_arcsec: float | None = Field(None, gt=0.0, description="initial misalignment ε0")
+    prior_gyro_bias_deg_h: float | None = Field(None, ge=0.0)
+    prior_accel_bias_ug: float | None = Field(None, ge=0.0)
+    prior_accel_scale_ppm: float | None = Field(None, ge=0.0)
+    prior_gyro_g_sensitive_deg_h_g: float | None = Field(None, ge=0.0)
+    prior_gyro_g2_sensitive_deg_h_g2: float | None = Field(None, ge=0.0)
+    prior_range_bias_m: float | None = Field(None, ge=0.0, description="per station; 0: not estimated")
+    accel_noise_ug: float | None = Field(None, ge=0.0, description="1σ of the 1-s average acceleration (VRW)")
+    gyro_random_drift_deg_rt_h: float | None = Field(None, ge=0.0, description="angle random walk")
+    velocity_quantum_mps: float | None = Field(None, ge=0.0, description="accumulator count (white velocity error)")
+    downlist_interval_s: float | None = Field(None, gt=0.0, description="platform sample spacing")
+    attitude_noise_arcsec: Vec3 | None = Field(
+        None, description="white attitude error of the resolver attitude, body axes "
         "(20″ quantization + 12″ noise per gimbal; outer and inner roll both act about x)")
     gate_sigma: float = Field(5.0, gt=0.0, description="reject a measurement beyond this many σ of its innovation")
     gate_arm_position_sigma_m: float = Field(100.0, gt=0.0, description="gating starts once the "
                                              "position σ (largest axis) is below this")
+
+    def resolve(self, **defaults) -> "EstimatorOptions":
+        """Every unset (None) sensor field from ``defaults``, else :data:`SENSOR_DEFAULTS`."""
+        update = {k: defaults.get(k, v) for k, v in SENSOR_DEFAULTS.items() if getattr(self, k) is None}
+        return self.model_copy(update=update) if update else self
 
     def term_sigmas(self) -> dict[str, float]:
         """A-priori 1σ of each error-term block, SI."""
@@ -103,6 +110,15 @@ class EstimatorOptions(BaseModel):
                 "accel_scale": self.prior_accel_scale_ppm * 1e-6,
                 "gyro_g_sensitive": self.prior_gyro_g_sensitive_deg_h_g * DEG_H / G0,
                 "gyro_g2_sensitive": self.prior_gyro_g2_sensitive_deg_h_g2 * DEG_H / G0 ** 2}
+
+
+SENSOR_DEFAULTS = {
+    "prior_attitude_arcsec": 36.0, "prior_gyro_bias_deg_h": 0.022, "prior_accel_bias_ug": 10.0,
+    "prior_accel_scale_ppm": 100.0, "prior_gyro_g_sensitive_deg_h_g": 0.025,
+    "prior_gyro_g2_sensitive_deg_h_g2": 0.025, "prior_range_bias_m": 10.0, "accel_noise_ug": 5.0,
+    "gyro_random_drift_deg_rt_h": 0.0, "velocity_quantum_mps": 0.01, "downlist_interval_s": 1.0,
+    "attitude_noise_arcsec": (18.9, 13.3, 13.3)}
+"""Table 1 (calibrated) values of the sensor fields, for flight data with no better knowledge."""
 
 
 def options_from(fields: dict) -> EstimatorOptions:
@@ -233,7 +249,7 @@ def _check_inputs(strapdown: StrapdownData, tracking: Tracking, initial: Initial
 def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState,
              frames: EarthFrames, options: EstimatorOptions | None = None) -> Estimate:
     """The BET of one formulation from equivalent strapdown data and tracking (module docstring)."""
-    options = options or EstimatorOptions()
+    options = (options or EstimatorOptions()).resolve()
     _check_inputs(strapdown, tracking, initial)
     t = np.asarray(strapdown.t, float)
     inputs = formulation_inputs(strapdown, options.formulation)

@@ -166,16 +166,10 @@ class RunStore:
                 shutil.rmtree(self.dir)
         if self.output.exists() and not force:
             self._load_output()
-        self.dir.mkdir(parents=True, exist_ok=True)
         manifest = self.dir / "identity.yaml"
-        if manifest.exists():
-            if manifest.read_text() != identity:
-                raise InputError(f"{self.dir}: holds runs of another scenario, seed or overrides "
-                                 f"(use --force to discard them)")
-        else:
-            tmp = manifest.with_name(manifest.name + ".tmp")
-            tmp.write_text(identity)
-            tmp.replace(manifest)
+        if manifest.exists() and manifest.read_text() != identity:
+            raise InputError(f"{self.dir}: holds runs of another scenario, seed or overrides "
+                             f"(use --force to discard them)")
         for stale in self.dir.glob("*.tmp"):          # a killed writer's leftovers
             stale.unlink()
         for path in sorted(self.dir.glob("run-*.h5")):
@@ -205,6 +199,12 @@ class RunStore:
 
     def commit(self, record: dict) -> None:
         """Write one finished run to its own file, atomically."""
+        manifest = self.dir / "identity.yaml"
+        if not manifest.exists():
+            self.dir.mkdir(parents=True, exist_ok=True)
+            tmp = manifest.with_name(manifest.name + ".tmp")
+            tmp.write_text(self.identity)
+            tmp.replace(manifest)
         path = self.dir / f"run-{record['k']:06d}.h5"
         with atomic_h5(path) as f:
             _write_record(f, record)

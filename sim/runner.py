@@ -92,6 +92,9 @@ def execute(scenario: Scenario, truth: Truth | None = None) -> RunResult:
         unit = int(np.bincount(sd.unit[sd.unit > 0]).argmax()) if np.any(sd.unit > 0) else 0
         true_bias = np.array([st.range_bias_m for st in scenario.sensors.tracking.stations])
         summary["terms"] = score_terms(est, sensors.errors.get("platform_imu", {}), unit, true_bias)
+        if scenario.feed_back_corrections and unit > 0:
+            corrected = preprocess(sensors.imu, scenario.preprocess, corrections={unit: est.corrections()})
+            summary["strapdown_corrected"] = score_strapdown(corrected.strapdown, truth)
     summary["timing"] = {k: round(v, 3) for k, v in clock.items()}
     return RunResult(truth, sensors, preprocessed, est, initial, summary)
 

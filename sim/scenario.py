@@ -35,6 +35,9 @@ class Scenario(StrictModel):
     preprocess: PreprocessOptions = PreprocessOptions()
     estimate: EstimatorOptions = EstimatorOptions()
     montecarlo: MonteCarloSettings = MonteCarloSettings()
+    feed_back_corrections: bool = Field(
+        False, description="bet run: preprocess again with the solved gyro bias, accelerometer bias "
+                           "and scale factor as eqs. 4–5 corrections; score it as strapdown_corrected")
 
     @field_validator("epoch_utc")
     @classmethod

@@ -1,0 +1,204 @@
+"""`bet montecarlo` on a real dask LocalCluster (2 worker processes), real JSBSim, real HDF5:
+kills and resume, scheduler address, single-run reproduction, statistics, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import psutil
+import pytest
+
+from sim.cli import main
+from sim.montecarlo import run_seed, statistics
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = str(ROOT / "scenarios" / "sts1_nominal.yaml")
+BET = str(Path(sys.executable).with_name("bet"))
+N = 4
+
+
+def datasets(path: Path) -> dict:
+    """Every dataset and the statistics / per-run summaries (timing excluded) of a file."""
+    out = {}
+    with h5py.File(path, "r") as f:
+        f.visititems(lambda name, obj: out.__setitem__(name, obj[()]) if isinstance(obj, h5py.Dataset) else None)
+        out["statistics_json"] = f["montecarlo"].attrs["statistics_json"]
+        for k in f["montecarlo/runs"]:
+            out[f"summary/{k}"] = f[f"montecarlo/runs/{k}"].attrs["summary_json"]
+    return out
+
+
+def assert_identical(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    for key in a:
+        if isinstance(a[key], np.ndarray):
+            assert a[key].dtype == b[key].dtype and np.array_equal(a[key], b[key]), key
+        else:
+            assert a[key] == b[key], key
+
+
+def wait_for(predicate, timeout=300.0, what=""):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def runs_done(out: Path) -> int:
+    return len(list(out.with_name(out.name + ".runs").glob("run-*.h5")))
+
+
+def command(out: Path, *extra):
+    return [BET, "montecarlo", SCENARIO, "-n", str(N), "-o", str(out), "--workers", "2", "--no-progress", *extra]
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    out = tmp_path_factory.mktemp("mc") / "mc.h5"
+    proc = subprocess.run(command(out, "--json"), capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr
+    return out, json.loads(proc.stdout)
+
+
+def test_json_and_file_layout(uninterrupted):
+    out, stats = uninterrupted
+    assert stats["runs"] == N
+    assert set(stats["sigma_ratio"]) == {"pos", "vel", "att"}
+    assert 0.0 <= stats["nees_in_band_fraction"] <= 1.0
+    for key in ("pos_rms_m", "tracked_pos_rms_m", "within_3sigma_fraction"):
+        assert set(stats["bet"][key]) == {"mean", "p50", "p95"} and set(stats["filter"][key]) == {"mean", "p50", "p95"}
+    assert stats["timing"]["wall_s"] > 0
+    print("\n", {k: stats[k] for k in ("sigma_ratio", "nees_in_band_fraction", "timing")})
+    with h5py.File(out, "r") as f:
+        assert sorted(f["montecarlo/runs"].keys(), key=int) == [str(k) for k in range(N)]
+        seeds = [int(f[f"montecarlo/runs/{k}"].attrs["seed"]) for k in range(N)]
+    assert seeds == [run_seed(1, k) for k in range(N)] and len(set(seeds)) == N
+    assert not out.with_name(out.name + ".runs").exists()
+    assert out.stat().st_size < 3e6 * N / 4 + 1e6           # ≤ ~0.75 MB per run: 100 runs ≪ 300 MB
+
+
+def test_killed_worker_then_killed_command_resumes_bit_for_bit(uninterrupted, tmp_path):
+    ref, _ = uninterrupted
+    out = tmp_path / "mc.h5"
+    proc = subprocess.Popen(command(out), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
+    try:
+        wait_for(lambda: runs_done(out) >= 1, what="the first committed run")
+        leaves = [p for p in psutil.Process(proc.pid).children(recursive=True)
+                  if not p.children() and "resource_tracker" not in " ".join(p.cmdline())]
+        assert leaves, "no dask worker process found"
+        leaves[0].send_signal(signal.SIGKILL)                 # a worker dies mid-run
+        wait_for(lambda: runs_done(out) >= 2, what="a second committed run")
+        os.killpg(proc.pid, signal.SIGKILL)                  # then the whole command
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert not out.exists() and 2 <= runs_done(out) < N + 1
+    again = subprocess.run(command(out, "--json"), capture_output=True, text=True, timeout=900)
+    assert again.returncode == 0, again.stderr
+    assert json.loads(again.stdout)["timing"]["resumed_runs"] >= 2
+    assert_identical(datasets(ref), datasets(out))
+    assert list(tmp_path.glob("**/*.tmp")) == []
+
+
+def test_sigterm_leaves_no_temporary_file(tmp_path):
+    out = tmp_path / "mc.h5"
+    proc = subprocess.Popen(command(out), stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    wait_for(lambda: runs_done(out) >= 1, what="the first committed run")
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode != 0
+    assert list(tmp_path.glob("**/*.tmp")) == [], err
+    assert runs_done(out) >= 1                                   # what had finished is kept
+
+
+def test_scheduler_address_gives_the_same_runs(uninterrupted, tmp_path):
+    from dask.distributed import LocalCluster
+    ref, _ = uninterrupted
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        out = tmp_path / "sched.h5"
+        assert main(["montecarlo", SCENARIO, "-n", "2", "-o", str(out), "--scheduler",
+                     cluster.scheduler_address, "--no-progress"]) == 0
+    a, b = datasets(ref), datasets(out)
+    for key in b:
+        if key.startswith("montecarlo/runs/") or key.startswith("summary/"):
+            assert key in a
+            if isinstance(b[key], np.ndarray):
+                assert np.array_equal(a[key], b[key]), key
+            else:
+                assert a[key] == b[key], key
+
+
+def test_run_k_alone_reproduces_run_k(uninterrupted, tmp_path, capsys):
+    ref, _ = uninterrupted
+    with h5py.File(ref, "r") as f:
+        summary = json.loads(f["montecarlo/runs/1"].attrs["summary_json"])
+    assert main(["montecarlo", SCENARIO, "--run", "1", "-o", str(tmp_path / "one.h5"), "--json"]) == 0
+    alone = json.loads(capsys.readouterr().out)
+    assert alone["seed"] == run_seed(1, 1)
+    assert alone["bet"] == summary["bet"] and alone["terms"] == summary["terms"]
+    assert main(["run", SCENARIO, "--set", f"seed={run_seed(1, 1)}", "-o", str(tmp_path / "r.h5"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["bet"] == summary["bet"]
+
+
+def test_statistics_of_a_consistent_gaussian_population():
+    """Errors drawn from each run's own σ: σ-ratio ≈ 1 and the mean NEES inside its band
+    at ~95 % of the epochs (the χ² band is two-sided 95 %)."""
+    rng = np.random.default_rng(5)
+    E, n = 400, 50
+    records = []
+    for k in range(n):
+        sig = np.tile(np.array([3.0, 3.0, 3.0, 0.02, 0.02, 0.02, 1e-4, 1e-4, 1e-4]), (E, 1))
+        rec = {"k": k, "seed": k, "t": np.arange(E, dtype=float), "summary_json": json.dumps({"bet": {"x": 1.0}, "filter": {"x": 2.0}})}
+        for name in ("bet", "filter"):
+            e = sig * rng.standard_normal((E, 9))
+            rec[f"{name}_error"], rec[f"{name}_sigma"] = e, sig
+            rec[f"{name}_nees"] = np.sum((e / sig) ** 2, axis=1)
+        records.append(rec)
+    s = statistics(records)["json"]
+    print("\n", s["sigma_ratio"], s["nees_in_band_fraction"])
+    assert all(abs(v - 1.0) < 0.02 for v in s["sigma_ratio"].values())
+    assert 0.92 <= s["nees_in_band_fraction"] <= 0.98
+    assert s["bet"]["x"] == {"mean": 1.0, "p50": 1.0, "p95": 1.0}
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["-n", "0"], "-n 0"),
+    (["-n", "-3"], "-n -3"),
+    (["-n", "2", "--set", "sensors.platform_imu.no_such_key=1"], "no_such_key"),
+])
+def test_bad_arguments_exit_2(tmp_path, capsys, args, needle):
+    out = tmp_path / "x.h5"
+    assert main(["montecarlo", SCENARIO, "-o", str(out), "--no-progress", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_unreachable_scheduler_fails_fast(tmp_path, capsys):
+    start = time.monotonic()
+    assert main(["montecarlo", SCENARIO, "-n", "1", "-o", str(tmp_path / "x.h5"), "--scheduler",
+                 "tcp://127.0.0.1:9", "--no-progress"]) == 2
+    assert time.monotonic() - start < 15.0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "tcp://127.0.0.1:9" in err[0]
+
+
+def test_results_of_another_seed_are_refused(uninterrupted, capsys):
+    ref, _ = uninterrupted
+    before = ref.read_bytes()
+    assert main(["montecarlo", SCENARIO, "-n", str(N), "-o", str(ref), "--set", "seed=2", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "another scenario" in err[0] and "--force" in err[0]
+    assert ref.read_bytes() == before
