@@ -93,19 +93,23 @@ def run_scenario(scenario, k: int):
     return type(scenario).model_validate(data)
 
 
-def simulate_run(scenario_yaml: str, k: int, truth=None) -> dict:
-    """Run k of the scenario (a worker task): what the statistics need, as plain arrays."""
+def simulate_run(scenario_yaml: str, k: int, truth=None, key: str | None = None,
+                 as_is: bool = False) -> dict:
+    """Run k of the scenario (a worker task): what the statistics need, as plain arrays.
+    ``as_is``: run the scenario with its own seed (a sweep point of one run)."""
     from sim.runner import execute
     from sim.scenario import Scenario
     from sim.score import estimate_errors
-    scenario = run_scenario(Scenario.model_validate(yaml.safe_load(scenario_yaml)), k)
+    scenario = Scenario.model_validate(yaml.safe_load(scenario_yaml))
+    if not as_is:
+        scenario = run_scenario(scenario, k)
     result = execute(scenario, truth)
     est = result.estimate
     if est is None:
         raise InputError("montecarlo: the scenario has no tracking, so there is no estimate to score")
     on_grid = np.abs(est.t - np.round(est.t)) < 1e-6          # the common 1 Hz epochs
     t = est.t[on_grid]
-    record = {"k": k, "seed": scenario.seed, "t": t}
+    record = {"key": key if key is not None else str(k), "k": k, "seed": scenario.seed, "t": t}
     for name, history in (("bet", est.smoothed), ("filter", est.filtered)):
         err = estimate_errors(history, est.t, result.truth)
         e = np.concatenate([err["pos"], err["vel"], err["att"]], axis=1)[on_grid]
@@ -123,6 +127,7 @@ def simulate_run(scenario_yaml: str, k: int, truth=None) -> dict:
 # ------------------------------------------------------------------------- storage
 
 def _write_record(g: h5py.Group, record: dict) -> None:
+    g.attrs["key"] = record["key"]
     g.attrs["k"] = record["k"]
     g.attrs["seed"] = record["seed"]
     g.attrs["summary_json"] = record["summary_json"]
@@ -138,7 +143,7 @@ def _write_record(g: h5py.Group, record: dict) -> None:
 
 def _read_record(g: h5py.Group, where: str) -> dict:
     try:
-        record = {"k": int(g.attrs["k"]), "seed": int(g.attrs["seed"]),
+        record = {"key": str(g.attrs["key"]), "k": int(g.attrs["k"]), "seed": int(g.attrs["seed"]),
                   "summary_json": str(g.attrs["summary_json"]), "timing_json": str(g.attrs["timing_json"])}
         for name in RUN_FIELDS:
             record[name] = g[name][()]
@@ -152,15 +157,17 @@ def _read_record(g: h5py.Group, where: str) -> dict:
 
 
 class RunStore:
-    """Finished runs: ``<output>.runs/run-<k>.h5`` (one atomic file each) and, after a
-    completed Monte Carlo, the runs inside ``<output>`` itself. Refuses a store of
-    another scenario, seed or overrides unless ``force``."""
+    """Finished runs, keyed by a string (``"17"``; a sweep's ``"2/hybrid/0"``): each in its
+    own file ``<output>.runs/run-<key>.h5`` (atomic) and, once complete, inside ``<output>``
+    under ``root/<key>``. Refuses runs of another scenario, seed or overrides unless
+    ``force``; reports a damaged file instead of overwriting it."""
 
-    def __init__(self, output: Path, identity: str, force: bool):
+    def __init__(self, output: Path, identity: str, force: bool, fmt: str = FORMAT,
+                 root: str = "montecarlo/runs"):
         self.output = Path(output)
         self.dir = self.output.with_name(self.output.name + ".runs")
-        self.identity = identity
-        self.done: dict[int, dict] = {}
+        self.identity, self.fmt, self.root = identity, fmt, root
+        self.done: dict[str, dict] = {}
         if force:
             with contextlib.suppress(FileNotFoundError):
                 shutil.rmtree(self.dir)
@@ -179,7 +186,7 @@ class RunStore:
             except OSError as exc:
                 raise InputError(f"{path}: damaged run file ({exc.__class__.__name__}); "
                                  f"delete it to run it again") from None
-            self.done[record["k"]] = record
+            self.done[record["key"]] = record
 
     def _load_output(self) -> None:
         try:
@@ -188,14 +195,18 @@ class RunStore:
             raise InputError(f"{self.output}: exists but is not a readable HDF5 file "
                              f"(not overwritten; move it away or use --force)") from None
         with f:
-            if f.attrs.get("format") != FORMAT:
-                raise InputError(f"{self.output}: exists and is not a Monte Carlo results file "
+            if f.attrs.get("format") != self.fmt:
+                raise InputError(f"{self.output}: exists and is not a {self.fmt} results file "
                                  f"(not overwritten; use --force to replace it)")
             if str(f.attrs.get("scenario_yaml")) != self.identity:
-                raise InputError(f"{self.output}: holds a Monte Carlo of another scenario, seed or "
+                raise InputError(f"{self.output}: holds results of another scenario, seed or "
                                  f"overrides (not overwritten; use --force to replace it)")
-            for key in f["montecarlo/runs"]:
-                self.done[int(key)] = _read_record(f[f"montecarlo/runs/{key}"], f"{self.output} run {key}")
+            groups = []
+            f[self.root].visititems(lambda name, obj: groups.append(obj)
+                                    if isinstance(obj, h5py.Group) and "key" in obj.attrs else None)
+            for g in groups:
+                record = _read_record(g, f"{self.output}:{g.name}")
+                self.done[record["key"]] = record
 
     def commit(self, record: dict) -> None:
         """Write one finished run to its own file, atomically."""
@@ -205,25 +216,21 @@ class RunStore:
             tmp = manifest.with_name(manifest.name + ".tmp")
             tmp.write_text(self.identity)
             tmp.replace(manifest)
-        path = self.dir / f"run-{record['k']:06d}.h5"
+        path = self.dir / f"run-{record['key'].replace('/', '_')}.h5"
         with atomic_h5(path) as f:
             _write_record(f, record)
-        self.done[record["k"]] = record
+        self.done[record["key"]] = record
 
-    def finish(self, scenario, n: int, stats: dict) -> None:
-        """All runs and the statistics into ``output`` (atomic); the run files removed."""
+    def finish(self, scenario, keys: list[str], write_rest) -> None:
+        """The runs ``keys`` under ``root`` and whatever ``write_rest(f)`` adds, into
+        ``output`` (atomic); then the run files are removed."""
         from sim.results import stamp
         with atomic_h5(self.output) as f:
             stamp(f, scenario)
-            f.attrs["format"] = FORMAT
-            f.attrs["runs"] = n
-            g = f.require_group("montecarlo")
-            g.attrs["statistics_json"] = json.dumps(stats["json"], sort_keys=True)
-            for k in range(n):
-                _write_record(g.require_group(f"runs/{k}"), self.done[k])
-            sg = g.require_group("statistics")
-            for name, (value, units, description) in stats["arrays"].items():
-                write_array(sg, name, value, units, description=description)
+            f.attrs["format"] = self.fmt
+            for key in keys:
+                _write_record(f.require_group(f"{self.root}/{key}"), self.done[key])
+            write_rest(f)
         shutil.rmtree(self.dir, ignore_errors=True)
 
 
@@ -294,47 +301,76 @@ def connect(workers: int | None, scheduler: str | None):
     return Client(cluster), cluster
 
 
+def run_tasks(tasks: list[dict], store: RunStore, *, workers, scheduler, progress: bool,
+              clock: dict, base=None) -> None:
+    """Run the tasks not yet in ``store`` on dask; commit each as it finishes.
+
+    A task: ``{"key", "yaml", "k", "as_is", "share"}``; ``share`` = the task's truth is the
+    truth of ``base`` (flown once here and scattered to the workers), else each task flies."""
+    from dask.distributed import as_completed
+    from tqdm import tqdm
+    todo = [t for t in tasks if t["key"] not in store.done]
+    clock["resumed_runs"] = len(tasks) - len(todo)
+    if not todo:
+        return
+    client, cluster = connect(workers, scheduler)
+    try:
+        truth = None
+        if any(t["share"] for t in todo):
+            from sim.truth import fly
+            mark = time.perf_counter()
+            truth = client.scatter(fly(base), broadcast=True)
+            clock["truth_s"] = round(time.perf_counter() - mark, 3)
+        futures = [client.submit(simulate_run, t["yaml"], t["k"], truth if t["share"] else None,
+                                 t["key"], t["as_is"],
+                                 key=f"bet-{hashlib.sha1((t['yaml'] + t['key']).encode()).hexdigest()[:16]}")
+                   for t in todo]
+        with tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc="runs", unit="run",
+                  disable=not progress, dynamic_ncols=True) as bar:
+            for future in as_completed(futures):
+                store.commit(future.result())
+                bar.update(1)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def per_run_timing(records: list[dict]) -> dict:
+    """Mean stage times of the runs (s)."""
+    runs_timing = [json.loads(r["timing_json"]) for r in records]
+    return {k: round(float(np.mean([t.get(k, 0.0) for t in runs_timing])), 3) for k in runs_timing[0]}
+
+
 def montecarlo(scenario, n: int, output: Path, *, workers: int | None = None,
                scheduler: str | None = None, force: bool = False, progress: bool = True) -> dict:
     """N runs of ``scenario`` (module docstring); returns the statistics JSON (with timing)."""
-    from dask.distributed import as_completed
-    from tqdm import tqdm
     if n < 1:
         raise InputError(f"-n {n}: the number of runs must be at least 1")
     start = time.perf_counter()
     identity = scenario.to_yaml()
     store = RunStore(output, identity, force)
-    todo = [k for k in range(n) if k not in store.done]
-    clock = {"resumed_runs": n - len(todo)}
-    if todo:
-        client, cluster = connect(workers, scheduler)
-        try:
-            truth = None
-            if not scenario.montecarlo.disperse:
-                from sim.truth import fly
-                mark = time.perf_counter()
-                truth = client.scatter(fly(scenario), broadcast=True)
-                clock["truth_s"] = round(time.perf_counter() - mark, 3)
-            tag = hashlib.sha1(identity.encode()).hexdigest()[:12]
-            futures = [client.submit(simulate_run, identity, k, truth, key=f"bet-run-{tag}-{k}")
-                       for k in todo]
-            bar = tqdm(total=n, initial=n - len(todo), desc="runs", unit="run", disable=not progress,
-                       dynamic_ncols=True)
-            with bar:
-                for future in as_completed(futures):
-                    store.commit(future.result())
-                    bar.update(1)
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
-    records = [store.done[k] for k in range(n)]
+    keys = [str(k) for k in range(n)]
+    shared = not scenario.montecarlo.disperse
+    tasks = [{"key": key, "yaml": identity, "k": k, "as_is": False, "share": shared}
+             for k, key in enumerate(keys)]
+    clock: dict = {}
+    run_tasks(tasks, store, workers=workers, scheduler=scheduler, progress=progress, clock=clock,
+              base=scenario)
+    records = [store.done[key] for key in keys]
     stats = statistics(records)
-    store.finish(scenario, n, stats)
-    runs_timing = [json.loads(r["timing_json"]) for r in records]
+
+    def write_rest(f):
+        f.attrs["runs"] = n
+        g = f.require_group("montecarlo")
+        g.attrs["statistics_json"] = json.dumps(stats["json"], sort_keys=True)
+        sg = g.require_group("statistics")
+        for name, (value, units, description) in stats["arrays"].items():
+            write_array(sg, name, value, units, description=description)
+
+    store.finish(scenario, keys, write_rest)
     clock["wall_s"] = round(time.perf_counter() - start, 3)
-    clock["per_run_s"] = {k: round(float(np.mean([t.get(k, 0.0) for t in runs_timing])), 3)
-                          for k in runs_timing[0]}
+    clock["per_run_s"] = per_run_timing(records)
     result = dict(stats["json"])
     result["timing"] = clock
     result["output"] = str(output)

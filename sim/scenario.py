@@ -18,6 +18,7 @@ from estimator.filter import EstimatorOptions
 from estimator.preprocess import PreprocessOptions
 from sim.montecarlo import MonteCarloSettings
 from sim.schema import StrictModel
+from sim.sweep import SweepSettings
 from sim.sensors import SensorSettings
 from sim.truth import TruthSettings
 
@@ -35,6 +36,7 @@ class Scenario(StrictModel):
     preprocess: PreprocessOptions = PreprocessOptions()
     estimate: EstimatorOptions = EstimatorOptions()
     montecarlo: MonteCarloSettings = MonteCarloSettings()
+    sweep: SweepSettings | None = Field(None, description="the sweep bet sweep runs without --param")
     feed_back_corrections: bool = Field(
         False, description="bet run: preprocess again with the solved gyro bias, accelerometer bias "
                            "and scale factor as eqs. 4–5 corrections; score it as strapdown_corrected")

@@ -60,11 +60,12 @@ Choices where the paper is silent (DESIGN.md "map, not cage"):
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 import numpy as np
+from numba import njit
 from pydantic import ConfigDict, Field, field_validator, model_validator
-from scipy.integrate import cumulative_trapezoid
 from scipy.spatial.transform import Rotation, Slerp
 
 from estimator.errors import InputError
@@ -270,11 +271,13 @@ def draw_terms(settings: PlatformImuSettings, unit: int, seed: np.random.SeedSeq
 
 
 def _series(name: str, base: np.ndarray, failures: list[Failure], t: np.ndarray) -> np.ndarray:
-    """A term over the grid, SI, ``(N, 3)``: its drawn value plus any failure of it."""
+    """A term over the grid, SI: ``(N, 3)`` with its drawn value plus any failure of it, or
+    ``(1, 3)`` (the same value on every sample) when no failure touches it."""
+    mine = [f for f in failures if f.term == name]
+    if not mine:
+        return np.ascontiguousarray((base * TERMS[name][0])[None, :])
     out = np.broadcast_to(base * TERMS[name][0], (len(t), 3)).copy()
-    for f in failures:
-        if f.term != name:
-            continue
+    for f in mine:
         after = np.clip(t - f.time_s, 0.0, None)
         shape = (t > f.time_s) if f.kind == "step" else after / f.ramp_s
         out += np.outer(np.asarray(shape, float), np.asarray(f.value) * TERMS[name][0])
@@ -287,26 +290,212 @@ def _downlist_times(t: np.ndarray, rate: float) -> np.ndarray:
     return np.arange(k0, k1 + 1.0) / rate
 
 
+# --- compiled kernels ----------------------------------------------------------------
+#
+# The 120 Hz grid work (the two drift passes, the accelerometers, the accumulator and the
+# ideal velocity) in compiled loops that repeat scipy's ``Rotation`` arithmetic operation
+# for operation (from_rotvec, compose + renormalize, inv, as_matrix, apply) and scipy's
+# ``cumulative_trapezoid`` (Δt·(y₁ + y₀)/2, summed in order), so the results are the same
+# bits as the Rotation-object formulation this replaces. Per-sample inputs are ``(N, k)``
+# or ``(1, k)`` (one row for every sample). The only machine-dependent detail, the order
+# in which numpy's einsum sums a 3-term dot product (``Rotation.apply`` uses einsum), is
+# measured once against numpy (:func:`_einsum_order`).
+
+@njit(cache=True, inline="always")
+def _dot3(m0, m1, m2, a0, a1, a2, order):
+    p0, p1, p2 = m0 * a0, m1 * a1, m2 * a2
+    if order == 0:
+        return (p0 + p2) + p1
+    if order == 1:
+        return (p0 + p1) + p2
+    return p0 + (p1 + p2)
+
+
+@njit(cache=True, inline="always")
+def _rotate(x, y, z, w, a0, a1, a2, order):
+    """``Rotation.from_quat([x, y, z, w], normalize=False).apply(a)`` (as_matrix, then einsum)."""
+    x2 = x * x
+    y2 = y * y
+    z2 = z * z
+    w2 = w * w
+    xy = x * y
+    zw = z * w
+    xz = x * z
+    yw = y * w
+    yz = y * z
+    xw = x * w
+    b0 = _dot3(x2 - y2 - z2 + w2, 2 * (xy - zw), 2 * (xz + yw), a0, a1, a2, order)
+    b1 = _dot3(2 * (xy + zw), - x2 + y2 - z2 + w2, 2 * (yz - xw), a0, a1, a2, order)
+    b2 = _dot3(2 * (xz - yw), 2 * (yz + xw), - x2 - y2 + z2 + w2, a0, a1, a2, order)
+    return b0, b1, b2
+
+
+@njit(cache=True, inline="always")
+def _platform_quat(qs, theta, i):
+    """C_P_P' at sample i: ``Rotation(qs) * Rotation.from_rotvec(theta)`` (renormalized)."""
+    r = i if qs.shape[0] > 1 else 0
+    p0, p1, p2, p3 = qs[r, 0], qs[r, 1], qs[r, 2], qs[r, 3]
+    r = i if theta.shape[0] > 1 else 0
+    v0, v1, v2 = theta[r, 0], theta[r, 1], theta[r, 2]
+    angle = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    if angle <= 1e-3:
+        angle2 = angle * angle
+        scale = 0.5 - angle2 / 48 + angle2 * angle2 / 3840
+    else:
+        scale = math.sin(angle / 2) / angle
+    q0, q1, q2, q3 = scale * v0, scale * v1, scale * v2, math.cos(angle / 2)
+    c0 = p1 * q2 - p2 * q1
+    c1 = p2 * q0 - p0 * q2
+    c2 = p0 * q1 - p1 * q0
+    r0 = p3 * q0 + q3 * p0 + c0
+    r1 = p3 * q1 + q3 * p1 + c1
+    r2 = p3 * q2 + q3 * p2 + c2
+    r3 = p3 * q3 - p0 * q0 - p1 * q1 - p2 * q2
+    norm = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2 + r3 * r3)
+    return r0 / norm, r1 / norm, r2 / norm, r3 / norm
+
+
+@njit(cache=True)
+def _body_to_m50(q_wxyz, f_b, order):
+    """``C = Rotation.from_quat(q, scalar_first=True)``: its quaternions (scalar last) and
+    ``C.apply(f_b)``. ``ok`` False on a zero-norm quaternion."""
+    n = q_wxyz.shape[0]
+    q = np.empty((n, 4))
+    f = np.empty((n, 3))
+    ok = True
+    for i in range(n):
+        x, y, z, w = q_wxyz[i, 1], q_wxyz[i, 2], q_wxyz[i, 3], q_wxyz[i, 0]
+        norm = math.sqrt(x * x + y * y + z * z + w * w)
+        if norm == 0.0:
+            ok = False
+        x /= norm
+        y /= norm
+        z /= norm
+        w /= norm
+        q[i, 0], q[i, 1], q[i, 2], q[i, 3] = x, y, z, w
+        f[i, 0], f[i, 1], f[i, 2] = _rotate(x, y, z, w, f_b[i, 0], f_b[i, 1], f_b[i, 2], order)
+    return q, f, ok
+
+
+@njit(cache=True)
+def _drift_pass(qs, theta, f_P, gb, g1, g2, arw, t, order):
+    """One fixed-point pass: f_P' from θ, d = b_g + k1∘f_P' + k2∘f_P'∘f_P', θ' = ∫d + ARW."""
+    n = f_P.shape[0]
+    out = np.empty((n, 3))
+    d_prev = np.empty(3)
+    S = np.zeros(3)
+    for i in range(n):
+        x, y, z, w = _platform_quat(qs, theta, i)
+        f = _rotate(-x, -y, -z, w, f_P[i, 0], f_P[i, 1], f_P[i, 2], order)
+        rb = i if gb.shape[0] > 1 else 0
+        r1 = i if g1.shape[0] > 1 else 0
+        r2 = i if g2.shape[0] > 1 else 0
+        ra = i if arw.shape[0] > 1 else 0
+        for k in range(3):
+            d = gb[rb, k] + g1[r1, k] * f[k] + g2[r2, k] * f[k] * f[k]
+            if i == 0:
+                out[i, k] = 0.0 + arw[ra, k]
+            else:
+                term = (t[i] - t[i - 1]) * (d + d_prev[k]) / 2.0
+                S[k] = term if i == 1 else S[k] + term
+                out[i, k] = S[k] + arw[ra, k]
+            d_prev[k] = d
+    return out
+
+
+@njit(cache=True)
+def _final_pass(qs, theta, f_P, sf, ba, t, idx, order):
+    """At the samples ``idx`` (sorted): C_P_P' (scalar last), ∫f̃_P' dt and ∫f_P' dt."""
+    n, m = f_P.shape[0], idx.shape[0]
+    q_out = np.empty((m, 4))
+    V = np.empty((m, 3))
+    V_true = np.empty((m, 3))
+    fm_prev = np.empty(3)
+    f_prev = np.empty(3)
+    S = np.zeros(3)
+    S_true = np.zeros(3)
+    j = 0
+    for i in range(n):
+        if j >= m:
+            break
+        x, y, z, w = _platform_quat(qs, theta, i)
+        f = _rotate(-x, -y, -z, w, f_P[i, 0], f_P[i, 1], f_P[i, 2], order)
+        rs = i if sf.shape[0] > 1 else 0
+        rb = i if ba.shape[0] > 1 else 0
+        for k in range(3):
+            fm = (1.0 + sf[rs, k]) * f[k] + ba[rb, k]
+            if i > 0:
+                dt = t[i] - t[i - 1]
+                term = dt * (fm + fm_prev[k]) / 2.0
+                term_true = dt * (f[k] + f_prev[k]) / 2.0
+                S[k] = term if i == 1 else S[k] + term
+                S_true[k] = term_true if i == 1 else S_true[k] + term_true
+            fm_prev[k] = fm
+            f_prev[k] = f[k]
+        while j < m and idx[j] == i:
+            q_out[j, 0], q_out[j, 1], q_out[j, 2], q_out[j, 3] = x, y, z, w
+            for k in range(3):
+                V[j, k] = S[k]
+                V_true[j, k] = S_true[k]
+            j += 1
+    return q_out, V, V_true
+
+
+def _einsum_order(vectors: np.ndarray) -> int:
+    """The order in which ``Rotation(q).apply(vectors)`` (numpy's einsum ``'ijk,ik->ij'``)
+    sums its 3-term dot products for an array laid out like ``vectors`` (einsum picks its
+    inner loop by the strides): 0: (p0+p2)+p1, 1: (p0+p1)+p2, 2: p0+(p1+p2). Measured on
+    the first rows of ``vectors`` with random rotations; 1 if none matches (then results
+    agree with the Rotation formulation to ~1 ulp instead of bit for bit)."""
+    rows = vectors[:256]
+    rng = np.random.default_rng(0)
+    q = rng.standard_normal((len(rows), 4))
+    q /= np.linalg.norm(q, axis=1)[:, None]
+    ref = np.einsum("ijk,ik->ij", Rotation.from_quat(q, scalar_first=True).as_matrix(), rows)
+    dense = np.ascontiguousarray(rows)
+    for order in (0, 1, 2):
+        if np.array_equal(_body_to_m50(q, dense, order)[1], ref):
+            return order
+    return 1
+
+
+class _Grid:
+    """What every unit shares: the integration grid, C_M50_b on it, f in M50 and P."""
+
+    def __init__(self, truth, settings: PlatformImuSettings, C_P_m50: Rotation):
+        self.t, self.q_m50_b, self.f_m50, self.idx = _grid(truth, settings.downlist_rate_hz)
+        f_P = C_P_m50.apply(self.f_m50)
+        self.order = _einsum_order(f_P)           # the passes repeat apply() on f_P's layout
+        self.f_P = np.ascontiguousarray(f_P)
+
+    def C_m50_b(self, rows) -> Rotation:
+        return Rotation(self.q_m50_b[rows], normalize=False)
+
+
 def _grid(truth, rate: float):
-    """Integration grid (truth samples plus any downlist time not on one) and downlist indices."""
+    """Integration grid (truth samples plus any downlist time not on one), C_M50_b on it
+    (quaternions, scalar last), f in M50 and the downlist indices."""
     t = np.asarray(truth.t, float)
-    q = np.asarray(truth.q_m50_body, float)
+    q = np.ascontiguousarray(truth.q_m50_body, float)
     f_b = np.asarray(truth.f_body, float)
-    C_m50_b = Rotation.from_quat(q, scalar_first=True)
-    f_m50 = C_m50_b.apply(f_b)
+    q_m50_b, f_m50, ok = _body_to_m50(q, np.ascontiguousarray(f_b), _einsum_order(f_b))
+    if not ok:
+        raise ValueError("Found zero norm quaternions in `quat`.")
     td = _downlist_times(t, rate)
     j = np.clip(np.searchsorted(t, td), 1, len(t) - 1)
     j = np.where(np.abs(t[j - 1] - td) <= np.abs(t[j] - td), j - 1, j)
     on = np.abs(t[j] - td) <= 1e-6
     if on.all():
-        return t, C_m50_b, f_m50, j
+        return t, q_m50_b, f_m50, j
+    C_m50_b = Rotation(q_m50_b, normalize=False)
     extra = td[~on]
     tg = np.concatenate([t, extra])
     order = np.argsort(tg, kind="stable")
     f_extra = np.column_stack([np.interp(extra, t, f_m50[:, k]) for k in range(3)])
     quats = np.concatenate([C_m50_b.as_quat(), Slerp(t, C_m50_b)(extra).as_quat()])
     tg, f_all, C_all = tg[order], np.concatenate([f_m50, f_extra])[order], Rotation.from_quat(quats[order])
-    return tg, C_all, f_all, np.searchsorted(tg, np.where(on, t[j], td))
+    return (tg, np.ascontiguousarray(C_all.as_quat()), np.ascontiguousarray(f_all),
+            np.searchsorted(tg, np.where(on, t[j], td)))
 
 
 def _check_truth(truth) -> None:
@@ -345,39 +534,45 @@ def simulate_unit(settings: PlatformImuSettings, truth, unit: int, seed: np.rand
     """One platform's downlist and its errors (YAML units) — see the module docstring."""
     _check_truth(truth)
     C_P_m50 = nominal_platform(settings, truth) if C_P_m50 is None else C_P_m50
-    tg, C_m50_b, f_m50, idx = _grid(truth, settings.downlist_rate_hz)
-    _check_times(settings, tg[0], tg[-1])
+    grid = _Grid(truth, settings, C_P_m50)
+    _check_times(settings, grid.t[0], grid.t[-1])
+    return _simulate_unit(settings, grid, unit, seed, C_P_m50)
+
+
+def _simulate_unit(settings: PlatformImuSettings, grid: _Grid, unit: int,
+                   seed: np.random.SeedSequence, C_P_m50: Rotation) -> tuple[PlatformData, dict]:
+    tg, idx, f_P = grid.t, grid.idx, grid.f_P
     n = len(tg)
     dt = np.diff(tg)
     drawn = draw_terms(settings, unit, seed)
     failures = [f for f in settings.failures if f.unit == unit]
     term = {name: _series(name, drawn[name], failures, tg) for name in TERMS}
+    order = grid.order
 
     # Platform attitude: static misalignment, then drift integrated in platform axes.
-    f_P = C_P_m50.apply(f_m50)
-    R_static = Rotation.from_rotvec(term["misalignment_arcsec"])
-    arw = np.zeros((n, 3))
+    q_static = np.ascontiguousarray(Rotation.from_rotvec(term["misalignment_arcsec"]).as_quat())
+    arw = np.zeros((1, 3))
     if settings.gyro_random_drift_deg_rt_h > 0.0:
         N = settings.gyro_random_drift_deg_rt_h * np.pi / 180.0 / 60.0          # rad/√s
         inc = N * np.sqrt(dt)[:, None] * _child(seed, unit, 2).standard_normal((n - 1, 3))
+        arw = np.zeros((n, 3))
         arw[1:] = np.cumsum(inc, axis=0)
-    theta = np.zeros((n, 3))
+    theta = np.zeros((1, 3))
     for _ in range(2):                                   # d depends (weakly) on f_P'
-        f_Pp = (R_static * Rotation.from_rotvec(theta)).inv().apply(f_P)
-        d = (term["gyro_bias_deg_h"] + term["gyro_g_sensitive_deg_h_g"] * f_Pp
-             + term["gyro_g2_sensitive_deg_h_g2"] * f_Pp * f_Pp)
-        theta = cumulative_trapezoid(d, tg, axis=0, initial=0.0) + arw
-    C_P_Pp = R_static * Rotation.from_rotvec(theta)
-    f_Pp = C_P_Pp.inv().apply(f_P)
+        theta = _drift_pass(q_static, theta, f_P, term["gyro_bias_deg_h"],
+                            term["gyro_g_sensitive_deg_h_g"], term["gyro_g2_sensitive_deg_h_g2"],
+                            arw, tg, order)
 
-    # Accelerometers on P' and the non-destructive accumulator.
-    f_meas = (1.0 + term["accel_scale_factor_ppm"]) * f_Pp + term["accel_bias_ug"]
-    V = cumulative_trapezoid(f_meas, tg, axis=0, initial=0.0)
+    # Accelerometers on P' and the non-destructive accumulator (on the grid, at idx).
+    q_Pp, V, V_true = _final_pass(q_static, theta, f_P, term["accel_scale_factor_ppm"],
+                                  term["accel_bias_ug"], tg, np.ascontiguousarray(idx, np.int64), order)
+    C_P_Pp = Rotation(q_Pp, normalize=False)                    # at the downlist samples
     if settings.accel_noise_ug > 0.0:
         sig = settings.accel_noise_ug * 1e-6 * G0 * np.sqrt(1.0 * dt)       # VRW, τ = 1 s
         inc = sig[:, None] * _child(seed, unit, 1).standard_normal((n - 1, 3))
-        V[1:] += np.cumsum(inc, axis=0)
-    V = V[idx]
+        walk = np.cumsum(inc, axis=0)
+        after = idx > 0
+        V[after] += walk[idx[after] - 1]
     quantum = settings.velocity_quantum_cm_s * 1e-2
     if quantum > 0.0:
         V = np.floor(V / quantum) * quantum
@@ -385,7 +580,7 @@ def simulate_unit(settings: PlatformImuSettings, truth, unit: int, seed: np.rand
 
     # Resolvers: case attitude relative to P', quantized, noisy; quaternion rebuilt.
     C_b_case = C_body_case(settings.navbase_pitch_deg)
-    C_case_Pp = C_b_case.inv() * C_m50_b[idx].inv() * C_P_m50.inv() * C_P_Pp[idx]
+    C_case_Pp = C_b_case.inv() * grid.C_m50_b(idx).inv() * C_P_m50.inv() * C_P_Pp
     angles = gimbal_angles(C_case_Pp)
     rq = settings.resolver_quantum_arcsec * ARCSEC
     if rq > 0.0:
@@ -402,10 +597,9 @@ def simulate_unit(settings: PlatformImuSettings, truth, unit: int, seed: np.rand
     v_m50[~valid] = np.nan
     q[~valid] = np.nan
 
-    V_true = cumulative_trapezoid(f_Pp, tg, axis=0, initial=0.0)[idx]
     errors = {f"{unit}/{name}": (drawn[name], TERMS[name][1]) for name in TERMS}
     errors[f"{unit}/t"] = (t_out, "s")
-    errors[f"{unit}/epsilon_arcsec"] = (C_P_Pp[idx].as_rotvec() / ARCSEC, "arcsec")
+    errors[f"{unit}/epsilon_arcsec"] = (C_P_Pp.as_rotvec() / ARCSEC, "arcsec")
     errors[f"{unit}/velocity_error_m_s"] = (V - V_true, "m/s")
     record = PlatformData(unit=unit, t=t_out, v_m50=v_m50, q_body_platform=q, valid=valid,
                           C_platform_m50=C_P_m50.as_matrix())
@@ -423,9 +617,11 @@ def simulate(settings: PlatformImuSettings, truth, frames, seed: np.random.SeedS
     """
     _check_truth(truth)
     C_P_m50 = nominal_platform(settings, truth)
+    grid = _Grid(truth, settings, C_P_m50)                 # shared by every unit
+    _check_times(settings, grid.t[0], grid.t[-1])
     records, errors = [], {}
     for unit in range(1, settings.units + 1):
-        record, err = simulate_unit(settings, truth, unit, seed, C_P_m50)
+        record, err = _simulate_unit(settings, grid, unit, seed, C_P_m50)
         records.append(record)
         errors.update(err)
     return records, errors
