@@ -213,6 +213,12 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_report(args) -> int:
+    from sim.report import make_report
+    print(make_report(args.results, args.outdir))
+    return 0
+
+
 def cmd_figures(args) -> int:
     from sim.report import make_figures
     for path in make_figures(args.results, args.outdir):
@@ -297,6 +303,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="replace results of another sweep")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("report", help="figures and an index.html a reviewer opens (single run, Monte Carlo or sweep file)")
+    p.add_argument("results", type=Path, help="results HDF5 file (bet run, bet montecarlo or bet sweep)")
+    p.add_argument("-o", "--outdir", type=Path, default=None, help="output folder (default results/report/<file stem>)")
+    p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("figures", help="PNG figures of a results file: Figs. 3–8 and the BET errors/residuals (bet run), or the Monte Carlo envelopes and NEES")
     p.add_argument("results", type=Path, help="results HDF5 file from bet run")
