@@ -213,6 +213,24 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_regress(args) -> int:
+    import json
+    from sim.regress import CASES, regress, side_by_side
+    result = regress(args.names or None, update=args.update)
+    if args.update:
+        for name in result:
+            print(f"updated results/reference/{name}.json")
+        return 0
+    changed = {n: bad for n, bad in result.items() if bad}
+    if args.json:
+        print(json.dumps({n: [{"metric": k, "reference": a, "now": b, "rtol": t} for k, a, b, t in bad]
+                          for n, bad in result.items()}))
+    else:
+        for name, bad in result.items():
+            print(side_by_side(name, bad) if bad else f"{name}: unchanged ({len(CASES)} cases known)")
+    return 1 if changed else 0
+
+
 def cmd_report(args) -> int:
     from sim.report import make_report
     print(make_report(args.results, args.outdir))
@@ -303,6 +321,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="replace results of another sweep")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("regress", help="re-run the scenario suite and compare with results/reference/*.json")
+    p.add_argument("names", nargs="*", help="cases (default: all; the scenario names)")
+    p.add_argument("--update", action="store_true", help="rewrite the references from this run, on purpose")
+    p.add_argument("--json", action="store_true", help="print the changes as one JSON object")
+    p.set_defaults(func=cmd_regress)
 
     p = sub.add_parser("report", help="figures and an index.html a reviewer opens (single run, Monte Carlo or sweep file)")
     p.add_argument("results", type=Path, help="results HDF5 file (bet run, bet montecarlo or bet sweep)")

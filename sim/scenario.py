@@ -82,9 +82,7 @@ def _format_error(path, exc: ValidationError) -> str:
     return f"{path}: {loc}: {msg}{more}"
 
 
-def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
-    """Read, override and validate a scenario file; raise :class:`InputError` in one line."""
-    path = Path(path)
+def _read_mapping(path: Path) -> dict:
     try:
         data = yaml.safe_load(path.read_text())
     except FileNotFoundError:
@@ -95,6 +93,37 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ())
         raise InputError(f"{path}:{where}: not valid YAML") from None
     if not isinstance(data, dict):
         raise InputError(f"{path}: a scenario is a mapping of fields")
+    return data
+
+
+def _merge(base: dict, top: dict) -> dict:
+    """``top`` over ``base``: mappings merge key by key, anything else replaces."""
+    out = dict(base)
+    for key, value in top.items():
+        out[key] = _merge(base[key], value) if isinstance(value, dict) and isinstance(base.get(key), dict) else value
+    return out
+
+
+def read_scenario_data(path: Path, _seen: tuple = ()) -> dict:
+    """The mapping of a scenario file, with ``extends: other.yaml`` (relative to the file)
+    resolved: the other file's fields, overridden key by key by this file's."""
+    data = _read_mapping(path)
+    parent = data.pop("extends", None)
+    if parent is None:
+        return data
+    base_path = (path.parent / str(parent)).resolve()
+    if base_path in _seen:
+        raise InputError(f"{path}: extends: {parent} makes a cycle")
+    base = read_scenario_data(base_path, (*_seen, path.resolve()))
+    base.pop("name", None)
+    base.pop("description", None)
+    return _merge(base, data)
+
+
+def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
+    """Read, override and validate a scenario file; raise :class:`InputError` in one line."""
+    path = Path(path)
+    data = read_scenario_data(path)
     for assignment in overrides:
         apply_override(data, assignment)
     data.setdefault("name", path.stem)

@@ -34,6 +34,7 @@ misalignments, noise, modes); every term zero → the interpolated truth exactly
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from pydantic import Field, NonNegativeFloat, PositiveFloat, model_validator
 from scipy.interpolate import CubicSpline
 from scipy.signal import lfilter, lfiltic
@@ -114,6 +115,29 @@ def _unit_mode(mode: StructuralMode, dt: float, n: int, rng: np.random.Generator
     return y / np.sqrt(g0)
 
 
+@njit(cache=True)
+def _corrupt(m, sigma, noise, modes, rms, fs, saturate):
+    """``m + σ·noise + Σ_j q_j·a_j`` (added in that order, as numpy would), then clipped at
+    ± full scale when ``saturate``; also which samples exceeded it on any axis."""
+    n = m.shape[0]
+    out = np.empty((n, 3))
+    over = np.zeros(n, np.bool_)
+    for i in range(n):
+        for k in range(3):
+            x = m[i, k] + sigma * noise[i, k]
+            for j in range(modes.shape[0]):
+                x = x + modes[j, i] * rms[j, k]
+            if saturate:
+                if abs(x) > fs[k]:
+                    over[i] = True
+                if x > fs[k]:
+                    x = fs[k]
+                elif x < -fs[k]:
+                    x = -fs[k]
+            out[i, k] = x
+    return out, over
+
+
 def draw_calibration(settings: AcipSettings, rng: np.random.Generator) -> AcipCalibration:
     """The package's constant errors: biases (σ = % of full scale), scale factors, misalignments."""
     fs_rate = np.radians(settings.rate_full_scale_dps)
@@ -158,25 +182,26 @@ def simulate(settings: AcipSettings, truth, frames, seed: np.random.SeedSequence
     dt = 1.0 / settings.rate_hz
     n = int(np.floor((t_truth[-1] - t_truth[0]) / dt + 1e-9)) + 1
     t = t_truth[0] + dt * np.arange(n)
-    w = CubicSpline(t_truth, truth.w_body, axis=0)(t)
-    f = CubicSpline(t_truth, truth.f_body, axis=0)(t)
+    # One spline through both triads (the same per-column arithmetic as two splines).
+    wf = CubicSpline(t_truth, np.concatenate([np.asarray(truth.w_body, float),
+                                              np.asarray(truth.f_body, float)], axis=1), axis=0)(t)
+    w, f = np.ascontiguousarray(wf[:, :3]), np.ascontiguousarray(wf[:, 3:])
 
     rng = np.random.default_rng(seed)
     cal = draw_calibration(settings, rng)
-    w_m = cal.rate.measure(w) + np.radians(settings.rate_noise_sigma_dps) * rng.standard_normal((n, 3))
-    f_m = cal.accel.measure(f) + settings.accel_noise_sigma_mg * 1e-3 * G0 * rng.standard_normal((n, 3))
-    for mode in settings.modes:
-        q = _unit_mode(mode, dt, n, rng)[:, None]
-        w_m += q * np.radians(mode.rate_rms_dps)
-        f_m += q * (np.asarray(mode.accel_rms_mg) * 1e-3 * G0)
-
-    saturated = 0
-    if settings.saturate:
-        fs_w = np.radians(settings.rate_full_scale_dps)
-        fs_f = np.asarray(settings.accel_full_scale_g) * G0
-        saturated = int((np.abs(w_m) > fs_w).any(axis=1).sum() + (np.abs(f_m) > fs_f).any(axis=1).sum())
-        w_m = np.clip(w_m, -fs_w, fs_w)
-        f_m = np.clip(f_m, -fs_f, fs_f)
+    # Draws in this order: rate noise, accelerometer noise, each mode.
+    w_noise = rng.standard_normal((n, 3))
+    f_noise = rng.standard_normal((n, 3))
+    modes = np.array([_unit_mode(mode, dt, n, rng) for mode in settings.modes]).reshape(-1, n)
+    rate_rms = np.array([np.radians(m.rate_rms_dps) for m in settings.modes], float).reshape(-1, 3)
+    accel_rms = np.array([np.asarray(m.accel_rms_mg) * 1e-3 * G0 for m in settings.modes], float).reshape(-1, 3)
+    fs_w = np.radians(settings.rate_full_scale_dps)
+    fs_f = np.asarray(settings.accel_full_scale_g, float) * G0
+    w_m, sat_w = _corrupt(cal.rate.measure(w), float(np.radians(settings.rate_noise_sigma_dps)), w_noise,
+                          modes, rate_rms, fs_w, settings.saturate)
+    f_m, sat_f = _corrupt(cal.accel.measure(f), settings.accel_noise_sigma_mg * 1e-3 * G0, f_noise,
+                          modes, accel_rms, fs_f, settings.saturate)
+    saturated = int(sat_w.sum() + sat_f.sum()) if settings.saturate else 0
 
     data = AcipData(t=t, w_body=w_m, f_body=f_m)
     if settings.thin_to_hz is not None:

@@ -299,7 +299,7 @@ def _downlist_times(t: np.ndarray, rate: float) -> np.ndarray:
 # bits as the Rotation-object formulation this replaces. Per-sample inputs are ``(N, k)``
 # or ``(1, k)`` (one row for every sample). The only machine-dependent detail, the order
 # in which numpy's einsum sums a 3-term dot product (``Rotation.apply`` uses einsum), is
-# measured once against numpy (:func:`_einsum_order`).
+# measured against numpy for the arrays at hand (:func:`_einsum_order`).
 
 @njit(cache=True, inline="always")
 def _dot3(m0, m1, m2, a0, a1, a2, order):

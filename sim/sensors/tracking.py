@@ -135,11 +135,16 @@ def sample_times(settings: TrackingSettings, t_truth: np.ndarray) -> np.ndarray:
 
 def truth_ecef(truth, frames: EarthFrames, t: np.ndarray):
     """Vehicle ECEF position and Earth-relative velocity at times t (Hermite spline in M50)."""
-    r = CubicHermiteSpline(truth.t, truth.r_m50, truth.v_m50, axis=0)(t)
-    v = CubicSpline(truth.t, truth.v_m50, axis=0)(t)
-    # Exact truth where a sample time coincides with a truth step (the usual case).
+    # Exact truth where a sample time coincides with a truth step (the usual case: then
+    # the splines, a whole-entry fit, are not needed at all).
     idx = np.clip(np.searchsorted(truth.t, t), 0, len(truth.t) - 1)
     hit = np.abs(truth.t[idx] - t) < 1e-9
+    if hit.all():
+        r = np.asarray(truth.r_m50, float)[idx]
+        v = np.asarray(truth.v_m50, float)[idx]
+        return frames.m50_to_ecef(t, r, v)
+    r = CubicHermiteSpline(truth.t, truth.r_m50, truth.v_m50, axis=0)(t)
+    v = CubicSpline(truth.t, truth.v_m50, axis=0)(t)
     r[hit], v[hit] = truth.r_m50[idx[hit]], truth.v_m50[idx[hit]]
     return frames.m50_to_ecef(t, r, v)
 

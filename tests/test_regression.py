@@ -1,0 +1,121 @@
+"""The scenario suite (scenarios/*.yaml) as regression tests and as the paper's claims.
+
+Each case re-runs its scenario (real JSBSim truth shared, real sensors, preprocessor,
+filterpy estimator; the sweep on a real dask LocalCluster) and compares its numbers with
+``results/reference/<name>.json``: a change beyond the stated tolerance fails with the
+old and new numbers side by side (``bet regress --update`` rewrites them on purpose).
+The claim tests below assert what each scenario is there to show, against truth.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim.regress import CASES, Context, compare, load_reference, side_by_side
+
+
+@pytest.fixture(scope="session")
+def suite(sts1_truth):
+    """Every case's numbers, computed once per session (the runs are shared between cases)."""
+    ctx = Context(truth=sts1_truth[1])
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            cache[name] = CASES[name].compute(ctx)
+        return cache[name]
+    return get
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_scenario_matches_its_reference(suite, name):
+    bad = compare(name, suite(name), load_reference(name))
+    assert not bad, "\n" + side_by_side(name, bad)
+
+
+def test_every_scenario_file_is_a_case():
+    from sim.regress import SCENARIOS
+    assert sorted(p.stem for p in SCENARIOS.glob("*.yaml")) == sorted(CASES)
+
+
+# ---------------------------------------------------------------- the claims
+
+def test_quantization_errors_are_local_zero_mean_and_bounded(suite):
+    """Paper Fig. 7: ~1 mg and ~0.01 °/s local errors in quiescent flight; zero mean; the
+    integrated velocity error within one 1 cm/s count (platform axes, at the samples)."""
+    m = suite("quantization_quiescent")
+    for axis in "xyz":
+        assert 0.003 <= m[f"window.rate_rms_dps.{axis}"] <= 0.015
+        assert m[f"window.rate_mean_over_sigma.{axis}"] <= 0.10
+        assert m[f"window.platform_velocity_error_max_mps.{axis}"] <= 0.01
+    for axis in "xz":                       # the axes along which the counts keep coming
+        assert 0.2 <= m[f"window.accel_rms_mg.{axis}"] <= 0.8
+        assert m[f"window.accel_mean_over_sigma.{axis}"] <= 0.10
+    # y sees almost no specific force: fewer than one count in 30 s, so its error over the
+    # window is one count's step, not zero-mean (a property of quantization, reported)
+    print(f"\ny accel: rms {m['window.accel_rms_mg.y']:.4f} mg, |mean|/σ {m['window.accel_mean_over_sigma.y']:.2f}")
+
+
+def test_gap_is_contained(suite):
+    """Paper Fig. 8: the 7 s gap's differences stay within ±5 s of it; BET position unchanged."""
+    m = suite("gap_7s")
+    assert m["gap.reach_before_s"] <= 5.0 + 1e-9 and m["gap.reach_after_s"] <= 5.0 + 1e-9
+    assert m["gap.rate_change_outside_max_dps"] < 1e-3 and m["gap.accel_change_outside_max_mg"] < 0.02
+    assert abs(m["gap.bet_tracked_pos_rms_m_ratio"] - 1.0) <= 0.10
+    assert abs(m["gap.bet_pos_rms_m_ratio"] - 1.0) <= 0.10
+    # the attitude bridged inside the gap (during the reversal) is what the spline gives;
+    # the BET cannot do better there and its whole-entry attitude rms shows it (reported)
+    print(f"\nBET attitude rms with the gap / without: {m['gap.bet_att_rms_deg_ratio']:.2f}")
+
+
+def test_failed_unit_is_excluded_within_10_s(suite):
+    m = suite("imu_failure")
+    assert m["failure.units_excluded"] == 1 and abs(m["failure.excluded_after_s"]) <= 10.0
+    assert abs(m["failure.bet_tracked_pos_rms_m_ratio"] - 1.0) <= 0.25
+    print(f"\nBET with the failure / without: tracked {m['failure.bet_tracked_pos_rms_m_ratio']:.2f}, "
+          f"whole {m['failure.bet_pos_rms_m_ratio']:.2f} (one set of error terms for two units)")
+
+
+def test_every_radar_outlier_is_rejected_and_no_good_point(suite):
+    m = suite("radar_outliers")
+    assert m["outliers.count"] > 20 and m["outliers.accepted"] == 0 and m["outliers.good_rejected"] == 0
+
+
+def test_euler_path_breaks_at_the_singularity_and_the_rotation_path_does_not(suite):
+    m, base = suite("singularity"), suite("sts1_nominal")
+    assert m["singularity.euler_max_pitch_deg"] > 89.0
+    assert m["strapdown.rate_rms_dps"] > 5.0 * m["singularity.rotation_path.rate_rms_dps"]
+    assert m["singularity.rotation_path.rate_rms_dps"] <= 1.1 * base["strapdown.rate_rms_dps"]
+    assert m["singularity.rotation_path.accel_rms_mg"] <= 1.1 * base["strapdown.accel_rms_mg"]
+
+
+def test_acip_differences_show_its_one_percent_errors(suite):
+    """IMU − ACIP: means of the order of the ACIP's 1 % full-scale biases, σ of its noise
+    and structural modes; the IMU is the accurate one (paper Fig. 6)."""
+    m = suite("acip_comparison")
+    rate_mean = np.array([m[f"acip.mean_w_dps.{a}"] for a in "xyz"])
+    accel_mean = np.array([m[f"acip.mean_f_mg.{a}"] for a in "xyz"])
+    print("\nIMU − ACIP mean:", rate_mean.round(3), "deg/s,", accel_mean.round(2), "mg")
+    assert np.all(np.abs(rate_mean) < 0.4) and np.any(np.abs(rate_mean) > 0.01)
+    assert np.all(np.abs(accel_mean) < 40.0) and np.any(np.abs(accel_mean) > 1.0)
+
+
+def test_misalignment_sweep_hybrid_independent_classical_not(suite):
+    m = suite("misalignment_sweep")
+    eps = sorted({k[len("sweep."):k.index("deg.")] for k in m if "deg." in k}, key=float)  # |ε0|, deg
+    base = {k.split(".hybrid.")[1]: v for k, v in m.items() if k.startswith(f"sweep.{eps[0]}deg.hybrid.")}
+    for e in eps[1:]:
+        h = {k.split(".hybrid.")[1]: v for k, v in m.items() if k.startswith(f"sweep.{e}deg.hybrid.")}
+        for key in ("tracked_pos_rms_m", "tracked_vel_rms_mps", "tracked_att_rms_deg", "att_rms_deg"):
+            assert abs(h[key] / base[key] - 1.0) <= 0.10, (e, key)
+        if float(e) <= 1.8:
+            for key in ("pos_rms_m", "vel_rms_mps"):
+                assert abs(h[key] / base[key] - 1.0) <= 0.10, (e, key)
+        else:   # 5° per axis: the platform's own error terms point elsewhere in M50 (reported)
+            assert h["pos_rms_m"] <= 1.5 * h["sigma_pos_rms_m"]
+        if float(e) <= 1.8:
+            assert m[f"sweep.{e}deg.classical.misalignment_z_max"] <= 3.0
+    assert 0.9 <= m["sweep.classical_no_misalignment.att_slope"] <= 1.1
+    pos = [m[f"sweep.{e}deg.classical_no_misalignment.tracked_pos_rms_m"] for e in eps]
+    assert np.all(np.diff(pos) > 0.0)
