@@ -270,6 +270,28 @@ class PlatformFit:
             return self.attitude(t)
         return Rotation.from_euler("ZYX", self.attitude(t))
 
+    def attitude_quat(self, t) -> np.ndarray:
+        """C_P_b at t as scalar-first quaternions (N, 4): on the rotation path's fast route
+        q_k ⊗ exp(θ(t)) from the spline's own rotation-vector cubics (RotationSpline's
+        R(t) = R_k·exp(θ)), vectorized; else :meth:`attitude_at`."""
+        t = np.asarray(t, float)
+        if self.options.attitude_path != "rotation" or not self._fast:
+            return self.attitude_at(t).as_quat(scalar_first=True)
+        s = self.attitude
+        idx = np.clip(np.searchsorted(s.times, t, side="right") - 1, 0, len(s.times) - 2)
+        h = (t - s.times[idx])[:, None]
+        c0, c1, c2, c3 = (np.take(c, idx, axis=0) for c in self._coefficients()[:4])
+        theta = ((c0 * h + c1) * h + c2) * h + c3
+        a = np.linalg.norm(theta, axis=1)
+        half = 0.5 * a
+        k = np.where(a > 1e-12, np.sin(half) / np.where(a > 1e-12, a, 1.0), 0.5 - a * a / 48.0)
+        e = np.column_stack([np.cos(half), k[:, None] * theta])
+        q = s.rotations.as_quat(scalar_first=True)[idx]
+        w0, v0 = q[:, :1], q[:, 1:]
+        w1, v1 = e[:, :1], e[:, 1:]
+        return np.column_stack([w0 * w1 - np.sum(v0 * v1, axis=1, keepdims=True),
+                                w0 * v1 + w1 * v0 + np.cross(v0, v1)])
+
     def _rotation_rates(self, t):
         """(ω_b/P in body axes, f_P, function mapping platform vectors to body) at t.
 
@@ -452,7 +474,7 @@ def _with_platform_attitude(strapdown: StrapdownData, fits: dict, preferred: int
     for unit, fit in fits.items():
         m = source == unit
         if m.any():
-            q[m] = fit.attitude_at(np.clip(t[m], *fit.span)).as_quat(scalar_first=True)
+            q[m] = fit.attitude_quat(np.clip(t[m], *fit.span))
     flips = np.cumprod(np.where(np.sum(q[1:] * q[:-1], axis=1) < 0.0, -1.0, 1.0))
     q[1:] *= flips[:, None]
     C = np.asarray(next(p for p in platforms if p.unit == preferred).C_platform_m50, float)

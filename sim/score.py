@@ -19,8 +19,21 @@ G0_MPS2 = 9.80665
 DEG = np.pi / 180.0
 
 
+def _on_samples(truth: Truth, t: np.ndarray) -> np.ndarray | None:
+    """Indices of ``t`` in the truth's time tags when every one is a truth sample, else None."""
+    t = np.asarray(t, float)
+    idx = np.clip(np.searchsorted(truth.t, t), 0, len(truth.t) - 1)
+    lower = np.clip(idx - 1, 0, None)
+    idx = np.where(np.abs(truth.t[lower] - t) < np.abs(truth.t[idx] - t), lower, idx)
+    return idx if np.all(np.abs(truth.t[idx] - t) < 1e-9) else None
+
+
 def truth_at(truth: Truth, name: str, t: np.ndarray) -> np.ndarray:
-    """Truth quantity ``name`` evaluated at times ``t`` (cubic spline through the samples)."""
+    """Truth quantity ``name`` at times ``t``: the samples themselves where ``t`` are truth
+    time tags (the estimator's 1 Hz epochs are), else a cubic spline through the samples."""
+    idx = _on_samples(truth, t)
+    if idx is not None:
+        return np.asarray(getattr(truth, name))[idx]
     return CubicSpline(truth.t, getattr(truth, name), axis=0)(t)
 
 
@@ -59,7 +72,11 @@ def estimate_errors(history, t: np.ndarray, truth: Truth) -> dict[str, np.ndarra
     """True minus estimated position (m), velocity (m/s) and attitude (rad, M50 axes,
     C_true = exp([δθ×])·C_est — the convention of the estimate's covariance) at ``t``."""
     from scipy.spatial.transform import Rotation, Slerp
-    truth_R = Slerp(truth.t, Rotation.from_quat(truth.q_m50_body, scalar_first=True))(t)
+    idx = _on_samples(truth, t)
+    if idx is not None:
+        truth_R = Rotation.from_quat(truth.q_m50_body[idx], scalar_first=True)
+    else:
+        truth_R = Slerp(truth.t, Rotation.from_quat(truth.q_m50_body, scalar_first=True))(t)
     est_R = Rotation.from_quat(history.q_m50_body, scalar_first=True)
     return {"pos": truth_at(truth, "r_m50", t) - history.r_m50,
             "vel": truth_at(truth, "v_m50", t) - history.v_m50,
