@@ -572,3 +572,710 @@ def montecarlo_figures(results: str | Path, outdir: str | Path) -> list[Path]:
     outdir = Path(outdir)
     return [save_figure(mc_envelopes_figure(mc), outdir / "mc_envelopes.png"),
             save_figure(mc_nees_figure(mc), outdir / "mc_nees.png")]
+
+
+# --- the report: figures and an index.html a reviewer opens ---------------------------
+
+SWEEP_FORMAT = "bet-sweep-1"
+"""The root ``format`` attribute of a sweep results file (``sim.sweep.FORMAT``)."""
+REPO_ROOT = Path(__file__).resolve().parents[1]
+PAIR_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+FORMULATION_COLOURS = {"hybrid": "tab:blue", "classical": "tab:orange",
+                       "classical_no_misalignment": "tab:red"}
+
+CAPTIONS = {
+    "fig3.png": "Fig. 3: IMU-derived body rates (deg/s) and body accelerations (g) over the entry, "
+                "truth (JSBSim) dashed.",
+    "fig4.png": "Fig. 4: close-up of the first roll reversal: IMU-derived roll rate and X-body "
+                "acceleration against truth.",
+    "fig5.png": "Fig. 5: ACIP rate and acceleration (thinned to 50 Hz) over the same window, truth dashed.",
+    "fig6.png": "Fig. 6: IMU − ACIP differences over the reversal window, mean μ and standard deviation σ printed.",
+    "fig7.png": "Fig. 7: quantization in a quiescent stretch (10–40 s after the start), IMU-derived against truth.",
+    "fig8.png": "Fig. 8: differences in the derived data caused by a 7 s gap during the first reversal "
+                "(same unit with and without the gap).",
+    "imu_redundancy.png": "Tri-redundant IMU comparison: pairwise differences of the units' derived body "
+                          "accelerations (mg) and rates (deg/s), each unit preprocessed alone "
+                          "(selection fixed); faint: per-sample 3-axis magnitude, bold: the windowed "
+                          "mean the unit selection tests, dashed: its threshold; bottom: the unit "
+                          "that fed /strapdown. Excluded units are marked in red.",
+    "mc_envelopes.png": "Monte Carlo rms error (solid) and rms formal 1σ (dashed), 3-axis, of the BET "
+                        "(blue) and the forward filter (orange); individual runs' BET errors in grey.",
+    "mc_nees.png": "Monte Carlo average 9-state NEES per epoch against its two-sided 95 % band "
+                   "(green), BET above, filter below.",
+    "sweep_rms.png": "BET (smoothed) position, velocity and attitude rms against the swept value, "
+                     "per formulation: whole entry solid, tracked arc dashed.",
+}
+
+
+def _text(v):
+    return v.decode() if isinstance(v, bytes) else (None if v is None else str(v))
+
+
+def _esc(v) -> str:
+    import html
+    return html.escape("" if v is None else str(v), quote=True)
+
+
+def _fmt(v, digits: int = 4) -> str:
+    """A number for the page: ``digits`` significant figures (``n/a`` for None / NaN)."""
+    if v is None:
+        return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return str(v)
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return _esc(v)
+    if not np.isfinite(x):
+        return "n/a"
+    return f"{x:.{digits}g}"
+
+
+def _cell(key: str, v) -> str:
+    """A table cell with the exact value in ``data-value`` (for machines) and
+    :func:`_fmt` as its text (for people)."""
+    exact = "" if v is None else (repr(float(v)) if isinstance(v, float) else str(v))
+    return f'<td class="num" data-key="{_esc(key)}" data-value="{_esc(exact)}">{_fmt(v)}</td>'
+
+
+def _get(d, dotted: str):
+    for part in dotted.split("."):
+        if not isinstance(d, dict) or part not in d:
+            return None
+        d = d[part]
+    return d
+
+
+# --- the command that produced a file -------------------------------------------------
+
+def _leaf_differences(a, b, prefix: str = "") -> list[tuple[str, object]]:
+    """``(dotted key, value in b)`` for every leaf where ``b`` differs from ``a``."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in b:
+            key = f"{prefix}.{k}" if prefix else str(k)
+            if k not in a:
+                out.append((key, b[k]))
+            else:
+                out += _leaf_differences(a[k], b[k], key)
+        return out
+    return [] if a == b else [(prefix, b)]
+
+
+def _shell(s: str) -> str:
+    import shlex
+    return shlex.quote(s)
+
+
+def scenario_command(scenario_name: str | None, scenario_yaml: str | None) -> tuple[str, str, str]:
+    """``(scenario argument, --set flags, note)`` that reproduce ``scenario_yaml``: the
+    scenario file ``scenarios/<name>.yaml`` with a ``--set`` for every field the file's
+    resolved scenario differs in (overrides or a changed scenario file)."""
+    import json
+
+    import yaml
+    name = scenario_name or "SCENARIO"
+    candidates = [Path("scenarios") / f"{name}.yaml", REPO_ROOT / "scenarios" / f"{name}.yaml"]
+    found = next((p for p in candidates if p.is_file()), None)
+    if found is None:
+        return f"scenarios/{name}.yaml", "", f"scenario file scenarios/{name}.yaml not found here"
+    arg = str(found.relative_to(Path.cwd()) if found.is_absolute() and found.is_relative_to(Path.cwd())
+              else found)
+    if not scenario_yaml:
+        return arg, "", "the file does not store its resolved scenario"
+    try:
+        from sim.scenario import load_scenario
+        current = load_scenario(found).model_dump(mode="json")
+        stored = yaml.safe_load(scenario_yaml)
+    except Exception as exc:  # noqa: BLE001 - a note on the page, never a failed report
+        return arg, "", f"could not compare with {arg} ({exc.__class__.__name__})"
+    diffs = [(k, v) for k, v in _leaf_differences(current, stored) if k not in ("sweep",)
+             and not k.startswith("sweep.")]
+    flags = " ".join(f"--set {_shell(f'{k}={json.dumps(v)}')}" for k, v in diffs)
+    note = (f"{len(diffs)} field(s) differ from {arg} as it is now" if diffs else "")
+    return arg, flags, note
+
+
+def _command_for(kind: str, attrs: dict, results: Path, sweep_result: dict | None = None) -> tuple[str, str]:
+    """The ``bet …`` command line that produced ``results`` and a note about it."""
+    import json
+    arg, flags, note = scenario_command(_text(attrs.get("scenario")), _text(attrs.get("scenario_yaml")))
+    parts = []
+    if kind == "run":
+        parts = ["bet run", _shell(arg)]
+    elif kind == "montecarlo":
+        parts = ["bet montecarlo", _shell(arg), f"-n {int(attrs.get('runs', 0))}"]
+    elif kind == "sweep":
+        sw = sweep_result or {}
+        param = f"{sw.get('param')}={json.dumps(sw.get('values'))}"
+        parts = ["bet sweep", _shell(arg), f"--param {_shell(param)}"]
+        if int(sw.get("runs", 1)) > 1:
+            parts.append(f"-n {int(sw['runs'])}")
+        forms = sw.get("formulations") or []
+        from estimator.filter import FORMULATIONS
+        if list(forms) != list(FORMULATIONS):
+            extra = (f"formulations {', '.join(forms)} (not all three: set through the scenario's "
+                     f"sweep section or sim.sweep.sweep(formulations=…); --param runs all three)")
+            note = f"{note}; {extra}" if note else extra
+    if flags:
+        parts.append(flags)
+    parts.append(f"-o {_shell(str(results))}")
+    return " ".join(parts), note
+
+
+# --- single run: the tri-redundant IMU comparison -------------------------------------
+
+def _moving_mean(x: np.ndarray, ok: np.ndarray, width: int) -> np.ndarray:
+    from scipy.ndimage import uniform_filter1d
+    xz = np.where(ok[:, None], x, 0.0)
+    num = uniform_filter1d(xz, width, axis=0, mode="constant")
+    den = uniform_filter1d(ok.astype(float), width, mode="constant")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = num / den[:, None]
+    out[den < 0.5] = np.nan
+    return out
+
+
+def redundancy_data(results: str | Path) -> dict | None:
+    """Each unit of ``results`` preprocessed alone (``selection="fixed"``, the file's other
+    preprocess options) on the ``/strapdown`` grid (NaN outside a unit's span), the
+    exclusions and the selection of ``/preprocess``, and the unit that fed ``/strapdown``.
+    None when the file has fewer than two ``/imu/N`` units."""
+    import warnings
+
+    from estimator.errors import InputError
+    from estimator.h5store import open_h5
+    from estimator.preprocess import PreprocessOptions, preprocess
+    from estimator.records import PlatformData, StrapdownData
+    with open_h5(results) as f:
+        units = PlatformData.units_in(f)
+        if len(units) < 2:
+            return None
+        imu = {n: PlatformData.from_h5(f, n) for n in units}
+        strapdown = StrapdownData.from_h5(f) if "strapdown" in f else None
+        options = (PreprocessOptions.model_validate_json(f["preprocess"].attrs["options_json"])
+                   if "preprocess" in f else PreprocessOptions())
+        excluded, selection = {}, ""
+        if "preprocess" in f:
+            selection = _text(f["preprocess"].attrs.get("selection")) or ""
+            for n in units:
+                g = f.get(f"preprocess/imu/{n}")
+                if g is not None and "excluded_from_s" in g.attrs:
+                    excluded[n] = float(g.attrs["excluded_from_s"])
+    per_unit, failed = {}, {}
+    for n, data in imu.items():
+        fixed = options.model_copy(update={"selection": "fixed", "unit": n})
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                per_unit[n] = preprocess([data], fixed).strapdown
+        except InputError as exc:
+            failed[n] = str(exc)
+    if strapdown is not None:
+        t = strapdown.t
+    elif per_unit:
+        t = np.unique(np.concatenate([s.t for s in per_unit.values()]))
+    else:
+        t = np.zeros(0)
+
+    def on_grid(s):
+        out = {}
+        inside = (t >= s.t[0]) & (t <= s.t[-1])
+        for name in ("w_body", "f_body"):
+            y = getattr(s, name)
+            out[name] = np.stack([np.where(inside, np.interp(t, s.t, y[:, i]), np.nan)
+                                  for i in range(3)], axis=1)
+        gap = np.interp(t, s.t, s.in_gap.astype(float)) > 0 if len(s.t) else np.zeros(len(t), bool)
+        out["in_gap"] = gap & inside
+        out["available"] = inside
+        return out
+
+    return {"t": t, "units": {n: on_grid(s) for n, s in per_unit.items()}, "failed": failed,
+            "excluded": excluded, "selection": selection, "options": options,
+            "feeding": None if strapdown is None else np.asarray(strapdown.unit)}
+
+
+def redundancy_figure(data: dict, epoch_utc: str | None = None):
+    """The tri-redundant comparison figure (a matplotlib Figure, not saved): per unit pair
+    the 3-axis magnitude of the body-acceleration (mg) and body-rate (deg/s) difference,
+    faint per sample and bold as the windowed mean the unit selection tests (gaps
+    excluded), with the selection's thresholds dashed; log y. An excluded unit's pairs are
+    shaded red from its exclusion time; a bottom strip shows which unit fed /strapdown."""
+    from itertools import combinations
+    t, units, opts = data["t"], data["units"], data["options"]
+    excluded = data["excluded"]
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    width = max(3, int(round(opts.redundancy_window_s / dt)) | 1)
+    fig, axes = plt.subplots(3, 1, figsize=(13, 9.5), sharex=True,
+                             gridspec_kw={"height_ratios": [3, 3, 1.1]})
+    rows = (("f_body", 1e3 / G0, "mg", "Body-acceleration difference |Δf| (3-axis), mg",
+             opts.redundancy_accel_mg),
+            ("w_body", DPS, "deg/s", "Body-rate difference |Δω| (3-axis), deg/s", opts.redundancy_rate_dps))
+    pairs = list(combinations(sorted(units), 2))
+    step = max(1, len(t) // 20000)  # the faint per-sample line, thinned for the PNG
+    for ax, (name, scale, unit, label, limit) in zip(axes[:2], rows):
+        for c, (a, b) in enumerate(pairs):
+            ua, ub = units[a], units[b]
+            d = (ua[name] - ub[name]) * scale
+            ok = ua["available"] & ub["available"] & ~ua["in_gap"] & ~ub["in_gap"]
+            mag = np.linalg.norm(d, axis=1)
+            mean = np.linalg.norm(_moving_mean(np.nan_to_num(d), ok, width), axis=1)
+            colour = PAIR_COLOURS[c % len(PAIR_COLOURS)]
+            rms = float(np.sqrt(np.nanmean(mag[ok] ** 2))) if ok.any() else float("nan")
+            mark = [f"imu {u} excluded from {excluded[u]:.0f} s" for u in (a, b) if u in excluded]
+            ax.plot(t[::step], _positive(mag[::step]), color=colour, lw=0.3, alpha=0.2)
+            ax.plot(t, _positive(mean), color=colour, lw=1.1, gid=f"pair:{a}-{b}:{name}",
+                    label=f"imu {a} − imu {b}: rms {rms:.3g} {unit}"
+                          + (f" ({'; '.join(mark)})" if mark else ""))
+        ax.axhline(limit, color="k", ls="--", lw=0.9,
+                   label=f"selection threshold {limit:g} {unit} ({opts.redundancy_window_s:g} s mean)")
+        for u, t0 in excluded.items():
+            ax.axvspan(t0, t[-1] if len(t) else t0, color="red", alpha=0.08, lw=0)
+            ax.axvline(t0, color="red", lw=1.2)
+            ax.text(t0, 0.98, f" imu {u} excluded", color="red", transform=ax.get_xaxis_transform(),
+                    ha="left", va="top", fontsize=9)
+        ax.set_yscale("log")
+        ax.set_ylabel(label)
+        ax.grid(True, which="major", alpha=0.35)
+        ax.grid(True, which="minor", alpha=0.1)
+        ax.legend(loc="upper right", fontsize=8, framealpha=0.85)
+    ax = axes[2]
+    if data["feeding"] is not None and len(data["feeding"]) == len(t):
+        ax.step(t, data["feeding"], where="post", color="k", lw=1.0)
+    known = sorted(units) + sorted(data["failed"])
+    ax.set_yticks([0] + known, ["blend"] + [f"imu {u}" for u in known])
+    ax.set_ylim(-0.5, max(known) + 0.5)
+    ax.set_ylabel("unit feeding\n/strapdown")
+    ax.grid(True, alpha=0.3)
+    ax.set_xlabel(_time_label(epoch_utc))
+    failed = "; ".join(f"imu {u} not usable: {m}" for u, m in data["failed"].items())
+    title = ("Tri-redundant IMU comparison: pairwise differences of the derived body data "
+             "(each unit preprocessed alone)")
+    sub = data["selection"] or "no /preprocess selection in the file"
+    fig.suptitle(f"{title}\nselection: {sub}" + (f"\n{failed}" if failed else ""), fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+# --- single run: key numbers -----------------------------------------------------------
+
+RUN_ROWS = (
+    # label, unit, whole-entry key, tracked-arc key
+    ("position rms", "m", "pos_rms_m", "tracked_pos_rms_m"),
+    ("position max", "m", "pos_max_m", None),
+    ("velocity rms", "m/s", "vel_rms_mps", "tracked_vel_rms_mps"),
+    ("velocity max", "m/s", "vel_max_mps", None),
+    ("attitude rms", "deg", "att_rms_deg", "tracked_att_rms_deg"),
+    ("attitude max", "deg", "att_max_deg", None),
+    ("formal σ position (rms of RSS 1σ)", "m", "sigma_pos_rms_m", "tracked_sigma_pos_rms_m"),
+    ("formal σ velocity (rms of RSS 1σ)", "m/s", "sigma_vel_rms_mps", "tracked_sigma_vel_rms_mps"),
+    ("formal σ attitude (rms of RSS 1σ)", "deg", "sigma_att_rms_deg", "tracked_sigma_att_rms_deg"),
+    ("within 3σ fraction (pos, vel, att)", "1", "within_3sigma_fraction", None),
+    ("within 3σ, position", "1", "within_3sigma_pos", None),
+    ("within 3σ, velocity", "1", "within_3sigma_vel", None),
+    ("within 3σ, attitude", "1", "within_3sigma_att", None),
+)
+
+
+def _run_tables(summary: dict) -> str:
+    sd = summary.get("strapdown") or {}
+    html = ['<h2>Key numbers</h2>',
+            '<table class="keys" id="strapdown-table"><caption>Derived strapdown data against truth '
+            '(3-axis magnitude of the error vector, over the entry)</caption>',
+            '<tr><th>quantity</th><th>unit</th><th>rms</th><th>max</th></tr>',
+            f'<tr><td>body rate</td><td>deg/s</td>{_cell("strapdown.rate_rms_dps", sd.get("rate_rms_dps"))}'
+            f'{_cell("strapdown.rate_max_dps", sd.get("rate_max_dps"))}</tr>',
+            f'<tr><td>body acceleration</td><td>mg</td>{_cell("strapdown.accel_rms_mg", sd.get("accel_rms_mg"))}'
+            f'{_cell("strapdown.accel_max_mg", sd.get("accel_max_mg"))}</tr>',
+            f'<tr><td>samples (in gaps)</td><td>1</td>{_cell("strapdown.samples", sd.get("samples"))}'
+            f'{_cell("strapdown.samples_in_gap", sd.get("samples_in_gap"))}</tr>',
+            '</table>']
+    if "bet" in summary:
+        conv = summary.get("converged")
+        html += [f'<table class="keys" id="estimate-table"><caption>Estimate, formulation '
+                 f'<b>{_esc(summary.get("formulation"))}</b>, against truth (3-axis; tracked arc = first to '
+                 f'last accepted radar sample)</caption>',
+                 '<tr><th>quantity</th><th>unit</th><th>BET whole entry</th><th>BET tracked arc</th>'
+                 '<th>filter whole entry</th><th>filter tracked arc</th></tr>']
+        for label, unit, whole, tracked in RUN_ROWS:
+            cells = ""
+            for name in ("bet", "filter"):
+                block = summary.get(name) or {}
+                cells += _cell(f"{name}.{whole}", block.get(whole))
+                cells += _cell(f"{name}.{tracked}", block.get(tracked)) if tracked else '<td class="na">–</td>'
+            html.append(f"<tr><td>{_esc(label)}</td><td>{_esc(unit)}</td>{cells}</tr>")
+        html.append("</table>")
+        res = summary.get("residuals") or {}
+        rejected = ", ".join(f"{k} {v}" for k, v in (res.get("rejected") or {}).items()) or "none"
+        html += ['<table class="keys" id="run-table"><caption>Iterations and tracking</caption>',
+                 f'<tr><td>iterations</td>{_cell("iterations", summary.get("iterations"))}</tr>',
+                 f'<tr><td>converged</td><td class="{"ok" if conv else "bad"}">{_fmt(conv)}</td></tr>',
+                 f'<tr><td>tracking rows accepted / offered</td><td class="num">'
+                 f'{_fmt(res.get("accepted"))} / {_fmt(res.get("offered"))}</td></tr>',
+                 f'<tr><td>rejected</td><td>{_esc(rejected)}</td></tr>',
+                 f'<tr><td>unit selection</td><td>{_esc(summary.get("selection"))}</td></tr>',
+                 '</table>']
+        terms = summary.get("terms") or {}
+        if terms:
+            html += ['<details><summary>Estimated error terms against the values the sensors drew '
+                     '(YAML units)</summary><table class="keys" id="terms-table">',
+                     '<tr><th>term</th><th>estimate</th><th>σ</th><th>true</th><th>z</th></tr>']
+            for name, t in terms.items():
+                row = "".join(f"<td class='num'>{', '.join(_fmt(x, 3) for x in (t.get(k) or []))}</td>"
+                              for k in ("estimate", "sigma", "true", "z"))
+                html.append(f"<tr><td>{_esc(name)}</td>{row}</tr>")
+            html.append("</table></details>")
+    else:
+        html.append('<p class="note">No estimate in this file (no tracking): strapdown numbers only.</p>')
+    return "\n".join(html)
+
+
+# --- Monte Carlo: key numbers ----------------------------------------------------------
+
+MC_KEYS = (("tracked_pos_rms_m", "tracked-arc position rms", "m"), ("pos_rms_m", "position rms", "m"),
+           ("tracked_vel_rms_mps", "tracked-arc velocity rms", "m/s"), ("vel_rms_mps", "velocity rms", "m/s"),
+           ("tracked_att_rms_deg", "tracked-arc attitude rms", "deg"), ("att_rms_deg", "attitude rms", "deg"),
+           ("within_3sigma_fraction", "within 3σ fraction", "1"))
+
+
+def _mc_tables(stats: dict) -> str:
+    html = ['<h2>Key numbers</h2>',
+            '<table class="keys" id="mc-consistency-table"><caption>Consistency over the '
+            f'{_fmt(stats.get("runs"))} runs (σ-ratio = Monte Carlo rms error / rms formal σ, 1 for a '
+            'consistent estimator; NEES in-band = share of epochs whose average NEES lies in the '
+            'two-sided 95 % band)</caption>',
+            '<tr><th>quantity</th><th>BET (smoothed)</th><th>filter (forward)</th></tr>',
+            f'<tr><td>runs</td>{_cell("runs", stats.get("runs"))}<td class="na">–</td></tr>']
+    for g, label in (("pos", "position"), ("vel", "velocity"), ("att", "attitude")):
+        html.append(f"<tr><td>σ-ratio {label}</td>{_cell(f'sigma_ratio.{g}', _get(stats, f'sigma_ratio.{g}'))}"
+                    f"{_cell(f'filter_sigma_ratio.{g}', _get(stats, f'filter_sigma_ratio.{g}'))}</tr>")
+    band = stats.get("nees_band") or [None, None]
+    html.append(f"<tr><td>NEES in-band fraction (band {_fmt(band[0])}–{_fmt(band[1])})</td>"
+                f"{_cell('nees_in_band_fraction', stats.get('nees_in_band_fraction'))}"
+                f"{_cell('filter_nees_in_band_fraction', stats.get('filter_nees_in_band_fraction'))}</tr>")
+    html.append("</table>")
+    html += ['<table class="keys" id="mc-errors-table"><caption>Distribution over the runs of each '
+             'run\'s error against truth (3-axis)</caption>',
+             '<tr><th>quantity</th><th>unit</th><th>BET mean</th><th>BET p95</th>'
+             '<th>filter mean</th><th>filter p95</th></tr>']
+    for key, label, unit in MC_KEYS:
+        cells = "".join(_cell(f"{name}.{key}.{s}", _get(stats, f"{name}.{key}.{s}"))
+                        for name in ("bet", "filter") for s in ("mean", "p95"))
+        html.append(f"<tr><td>{_esc(label)}</td><td>{_esc(unit)}</td>{cells}</tr>")
+    html.append("</table>")
+    return "\n".join(html)
+
+
+# --- sweep: figure and table -----------------------------------------------------------
+
+UNIT_SUFFIXES = (("_arcsec", "arcsec"), ("_deg_s", "deg/s"), ("_dph", "deg/h"), ("_deg", "deg"),
+                 ("_mps", "m/s"), ("_ug", "µg"), ("_ppm", "ppm"), ("_hz", "Hz"), ("_km", "km"),
+                 ("_m", "m"), ("_s", "s"), ("_k", "K"))
+
+
+def sweep_axis(key: str, values: list) -> tuple[list[float | None], str]:
+    """The plotted x of each swept value and the axis label: a scalar as is, a vector by
+    its magnitude (in degrees when the key ends in ``_arcsec``); None where a value is not
+    numeric."""
+    leaf = key.rsplit(".", 1)[-1]
+    unit = next((u for suffix, u in UNIT_SUFFIXES if leaf.endswith(suffix)), None)
+    vector = any(isinstance(v, (list, tuple)) for v in values)
+    xs = []
+    for v in values:
+        try:
+            if isinstance(v, bool):
+                raise TypeError
+            if isinstance(v, (list, tuple)):
+                x = float(np.linalg.norm(np.asarray(v, float)))
+                if leaf.endswith("_arcsec"):
+                    x /= 3600.0
+            else:
+                x = float(v)
+            xs.append(x if np.isfinite(x) else None)
+        except (TypeError, ValueError):
+            xs.append(None)
+    if vector:
+        unit = "deg" if leaf.endswith("_arcsec") else unit
+        label = f"|{leaf}| (vector magnitude)" + (f", {unit}" if unit else "")
+    else:
+        label = leaf + (f", {unit}" if unit else "")
+    return xs, label
+
+
+def _set_x_scale(ax, xs: list[float]) -> str:
+    """Log x for positive values; symlog (linear near zero) when a value is zero or negative;
+    returns a note for the axis label."""
+    pos = [x for x in xs if x > 0]
+    if xs and all(x > 0 for x in xs):
+        ax.set_xscale("log")
+        return ""
+    if pos:
+        linthresh = 10.0 ** np.floor(np.log10(min(pos)))
+        ax.set_xscale("symlog", linthresh=linthresh, linscale=0.5)
+        return f" (symlog: linear within ±{linthresh:g}, so 0 is shown)"
+    return " (linear: no positive value)"
+
+
+def sweep_figure(sw: dict, epoch_utc: str | None = None):
+    """BET (smoothed) position, velocity and attitude rms (whole entry solid, tracked arc
+    dashed) against the swept value for each formulation; log axes (symlog x with a zero)."""
+    key, values, forms = sw["param"], sw["values"], sw["formulations"]
+    xs, xlabel = sweep_axis(key, values)
+    categorical = any(x is None for x in xs)
+    if categorical:
+        xs = list(range(len(values)))
+    fig, axes = plt.subplots(3, 1, figsize=(10, 10), sharex=True)
+    rows = (("pos_rms_m", "tracked_pos_rms_m", "BET position rms, m"),
+            ("vel_rms_mps", "tracked_vel_rms_mps", "BET velocity rms, m/s"),
+            ("att_rms_deg", "tracked_att_rms_deg", "BET attitude rms, deg"))
+    markers = "osD^v<>"
+    for ax, (whole, tracked, label) in zip(axes, rows):
+        positive = []
+        for i, f in enumerate(forms):
+            colour = FORMULATION_COLOURS.get(f, PAIR_COLOURS[i % len(PAIR_COLOURS)])
+            # earlier formulations drawn wider and hollow, so identical curves stay visible
+            size, width = max(4.0, 10.0 - 3.0 * i), max(1.2, 3.2 - 1.0 * i)
+            for k, ls, what in ((whole, "-", "whole entry"), (tracked, "--", "tracked arc")):
+                y = np.array([np.nan if (p.get(f) or {}).get(k) is None else float(p[f][k])
+                              for p in sw["points"]], float)
+                positive += list(y[np.isfinite(y) & (y > 0)])
+                ax.plot(xs, _positive(y), ls=ls, marker=markers[i % len(markers)], color=colour,
+                        ms=size, lw=width, alpha=0.85, mfc="none" if i < len(forms) - 1 else colour,
+                        mew=1.5, label=f"{f}, {what}", gid=f"sweep:{f}:{k}")
+        if positive:
+            ax.set_yscale("log")
+        ax.set_ylabel(label)
+        ax.grid(True, which="major", alpha=0.35)
+        ax.grid(True, which="minor", alpha=0.1)
+    axes[0].legend(loc="best", fontsize=8, ncol=2)
+    if categorical:
+        import json
+        axes[-1].set_xticks(xs, [json.dumps(v) for v in values], rotation=20)
+        note = " (categorical)"
+    else:
+        note = _set_x_scale(axes[-1], xs)
+        if len(set(xs)) <= 8:  # few values: tick exactly at them
+            from matplotlib.ticker import NullFormatter, NullLocator
+            axes[-1].xaxis.set_minor_locator(NullLocator())
+            axes[-1].xaxis.set_minor_formatter(NullFormatter())
+            axes[-1].set_xticks(sorted(set(xs)), [_fmt(x) for x in sorted(set(xs))])
+    axes[-1].set_xlabel(xlabel + note)
+    runs = int(sw.get("runs", 1))
+    fig.suptitle(f"Sweep of {key}: BET rms against truth (3-axis), "
+                 + ("one run per point" if runs == 1 else f"mean over {runs} runs per point"), fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+SWEEP_COLUMNS = (("pos_rms_m", "pos rms, m"), ("tracked_pos_rms_m", "tracked pos rms, m"),
+                 ("vel_rms_mps", "vel rms, m/s"), ("tracked_vel_rms_mps", "tracked vel rms, m/s"),
+                 ("att_rms_deg", "att rms, deg"), ("tracked_att_rms_deg", "tracked att rms, deg"),
+                 ("within_3sigma_fraction", "within 3σ"))
+
+
+def _sweep_table(sw: dict) -> str:
+    import json
+    xs, xlabel = sweep_axis(sw["param"], sw["values"])
+    runs = int(sw.get("runs", 1))
+    head = "".join(f"<th>{_esc(label)}</th>" for _, label in SWEEP_COLUMNS)
+    html = ['<h2>Key numbers</h2>', '<div class="scroll">',
+            f'<table class="keys" id="sweep-table"><caption>Sweep points: <code>{_esc(sw["param"])}</code>, '
+            f'{len(sw["values"])} values × {len(sw["formulations"])} formulations, '
+            + ("one run per point (the scenario's seed)" if runs == 1 else f"mean over {runs} runs") +
+            '; BET (smoothed) against truth, 3-axis</caption>',
+            f'<tr><th>value</th><th>{_esc(xlabel)}</th><th>formulation</th>{head}'
+            '<th>misalignment estimate / true, arcsec</th></tr>']
+    for i, (p, x) in enumerate(zip(sw["points"], xs)):
+        for j, f in enumerate(sw["formulations"]):
+            block = p.get(f) or {}
+            cells = "".join(_cell(f"points.{i}.{f}.{k}", block.get(k)) for k, _ in SWEEP_COLUMNS)
+            mis = block.get("misalignment") or {}
+            vec = lambda v: "[" + ", ".join(f"{x:.0f}" if abs(x) >= 100 else _fmt(x, 3)  # noqa: E731
+                                            for x in (v or [])) + "]"
+            mis_text = (f"{vec(mis['estimate'])} / {vec(mis.get('true'))}" if mis.get("estimate") else "–")
+            first = (f'<td rowspan="{len(sw["formulations"])}"><code>{_esc(json.dumps(p["value"]))}</code></td>'
+                     f'<td rowspan="{len(sw["formulations"])}" class="num">{_fmt(x)}</td>') if j == 0 else ""
+            html.append(f'<tr class="{"first" if j == 0 else ""}">{first}<td>{_esc(f)}</td>{cells}'
+                        f'<td class="vec">{_esc(mis_text)}</td></tr>')
+    html.append("</table></div>")
+    return "\n".join(html)
+
+
+# --- the page ----------------------------------------------------------------------------
+
+PAGE_CSS = """
+body { font: 15px/1.45 system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; color: #1b1f24;
+       margin: 0 auto; max-width: 1250px; padding: 1.2em 1.6em 3em; background: #fff; }
+h1 { font-size: 1.5em; margin: 0 0 .2em; } h2 { font-size: 1.2em; margin: 1.6em 0 .5em;
+     border-bottom: 1px solid #d0d7de; padding-bottom: .2em; }
+.meta { color: #57606a; margin: 0 0 .8em; } .meta code { color: #1b1f24; }
+pre.cmd { background: #f6f8fa; border: 1px solid #d0d7de; border-radius: 6px; padding: .7em 1em;
+          white-space: pre-wrap; word-break: break-all; font-size: 13px; }
+table.keys { border-collapse: collapse; margin: .6em 0 1.2em; font-size: 14px; }
+table.keys caption { text-align: left; color: #57606a; padding-bottom: .3em; caption-side: top; }
+table.keys th, table.keys td { border: 1px solid #d0d7de; padding: .25em .6em; vertical-align: top; }
+table.keys th { background: #f6f8fa; text-align: left; }
+td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
+td.vec { font-variant-numeric: tabular-nums; font-size: 13px; min-width: 14em; }
+div.scroll { overflow-x: auto; }
+td.na { color: #8c959f; text-align: center; } td.ok { color: #1a7f37; } td.bad { color: #cf222e; font-weight: bold; }
+tr.first td { border-top: 2px solid #8c959f; }
+figure { margin: 1.2em 0 2em; } figure img { max-width: 100%; height: auto; border: 1px solid #d0d7de; }
+figcaption { color: #57606a; font-size: 14px; margin-top: .3em; } figcaption b { color: #1b1f24; }
+.note { color: #9a6700; } nav a { margin-right: 1em; }
+pre#image-check { color: #8c959f; font-size: 12px; }
+"""
+
+IMAGE_CHECK_JS = """
+window.onload = function () {
+  var imgs = document.images, broken = 0;
+  for (var i = 0; i < imgs.length; i++) {
+    if (!imgs[i].complete || imgs[i].naturalWidth === 0) { broken++; }
+  }
+  document.getElementById("image-check").textContent =
+    "image-check: images=" + imgs.length + " broken=" + broken;
+};
+"""
+
+
+def _figure_html(png: Path) -> str:
+    caption = CAPTIONS.get(png.name)
+    if caption is None and png.name.startswith("bet_errors_"):
+        f = png.stem[len("bet_errors_"):]
+        caption = (f"BET (smoothed, blue, ±3σ shaded) and forward-filter (orange, ±3σ dashed) errors "
+                   f"against truth per M50 axis, formulation {f}; tracked arc shaded green.")
+    elif caption is None and png.name.startswith("residuals_"):
+        f = png.stem[len("residuals_"):]
+        caption = (f"Post-fit tracking residuals per kind and station, formulation {f}; rejected rows "
+                   f"as red ×, ±3σ of the measurement σ dashed.")
+    caption = caption or png.stem
+    return (f'<figure id="{_esc(png.stem)}"><a href="{_esc(png.name)}"><img src="{_esc(png.name)}" '
+            f'alt="{_esc(caption)}" loading="eager"></a><figcaption><b>{_esc(png.name)}</b>: '
+            f'{_esc(caption)}</figcaption></figure>')
+
+
+def _page(title: str, meta: list[tuple[str, str]], command: str, command_note: str, tables: str,
+          figures: list[Path], notes: list[str]) -> str:
+    import datetime
+    now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    meta_html = " · ".join(f"{_esc(k)} <code>{_esc(v)}</code>" for k, v in meta if v not in (None, ""))
+    nav = " ".join(f'<a href="#{_esc(p.stem)}">{_esc(p.stem)}</a>' for p in figures)
+    return "\n".join([
+        "<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        f"<title>{_esc(title)}</title>", f"<style>{PAGE_CSS}</style>", "</head><body>",
+        f"<h1>{_esc(title)}</h1>", f'<p class="meta">{meta_html} · generated {now}</p>',
+        "<h2>Command</h2>", f'<pre class="cmd" id="command">{_esc(command)}</pre>',
+        f'<p class="note">{_esc(command_note)}</p>' if command_note else "",
+        tables,
+        *(f'<p class="note">{_esc(n)}</p>' for n in notes),
+        "<h2>Figures</h2>", f"<nav>{nav}</nav>" if figures else "<p>No figures.</p>",
+        *(_figure_html(p) for p in figures),
+        '<pre id="image-check">image-check: pending</pre>',
+        f"<script>{IMAGE_CHECK_JS}</script>", "</body></html>", ""])
+
+
+def _report_kind(f) -> str:
+    fmt = _text(f.attrs.get("format"))
+    if fmt == MC_FORMAT:
+        return "montecarlo"
+    if fmt == SWEEP_FORMAT:
+        return "sweep"
+    return "run"
+
+
+def _build_report(results: Path, out: Path) -> Path:
+    import json
+
+    from estimator.errors import InputError
+    from estimator.h5store import open_h5
+    with open_h5(results) as f:
+        kind = _report_kind(f)
+        attrs = {k: f.attrs[k] for k in ("scenario", "scenario_yaml", "seed", "epoch_utc", "runs",
+                                         "summary_json", "estimate_summary_json") if k in f.attrs}
+        groups = set(f.keys())
+    epoch = _text(attrs.get("epoch_utc"))
+    meta = [("file", str(results)), ("scenario", _text(attrs.get("scenario"))),
+            ("seed", _text(attrs.get("seed"))), ("epoch", epoch)]
+    notes: list[str] = []
+    sw = None
+    if kind == "montecarlo":
+        figures = montecarlo_figures(results, out)
+        mc = read_montecarlo(results, max_runs=0)
+        tables = _mc_tables(mc.statistics)
+        title = f"Monte Carlo report: {mc.scenario or results.stem}, N = {mc.n_runs}"
+        meta.append(("runs", str(mc.n_runs)))
+    elif kind == "sweep":
+        from sim.sweep import read_sweep
+        try:
+            sw = read_sweep(results)
+        except (KeyError, ValueError) as exc:
+            raise InputError(f"{results}: damaged sweep results file ({exc.__class__.__name__}: {exc})") from None
+        figures = [save_figure(sweep_figure(sw, epoch), out / "sweep_rms.png")]
+        tables = _sweep_table(sw)
+        title = f"Sweep report: {_text(attrs.get('scenario')) or results.stem}, {sw['param']}"
+    else:
+        if not ({"truth", "estimate", "strapdown", "imu"} & groups):
+            raise InputError(f"{results}: not a results file of bet run, bet montecarlo or bet sweep "
+                             f"(no /truth, /imu, /strapdown or /estimate)")
+        figures = make_figures(results, out)
+        data = redundancy_data(results)
+        if data is not None and len(data["units"]) >= 2:
+            figures.append(save_figure(redundancy_figure(data, epoch), out / "imu_redundancy.png"))
+        else:
+            notes.append("No tri-redundant IMU comparison: fewer than two usable /imu/N units in the file.")
+        text = _text(attrs.get("summary_json") or attrs.get("estimate_summary_json"))
+        if text:
+            tables = _run_tables(json.loads(text))
+        else:
+            tables = '<h2>Key numbers</h2><p class="note">The file has no summary_json (not from bet run).</p>'
+        title = f"Run report: {_text(attrs.get('scenario')) or results.stem}"
+    command, note = _command_for(kind, attrs, results, sw)
+    html = _page(title, meta, command, note, tables, figures, notes)
+    index = out / "index.html"
+    index.write_text(html, encoding="utf-8")
+    return index
+
+
+def make_report(results: str | Path, outdir: str | Path | None = None) -> Path:
+    """Write the figures and an ``index.html`` for a results file of ``bet run``, ``bet
+    montecarlo`` or ``bet sweep`` into ``outdir`` (default ``results/report/<file stem>``);
+    return the path of index.html.
+
+    The folder is built as a temporary sibling and renamed into place when complete (an
+    existing report there is replaced); on any error nothing of it is left behind and an
+    existing report is kept. Single run: Figs. 3–8, the BET error and residual figures,
+    the tri-redundant IMU comparison and the key numbers of ``summary_json``; Monte Carlo:
+    the envelope and NEES figures and the ``statistics_json`` numbers; sweep: the BET rms
+    against the swept value and a table of the points. The page shows the command that
+    produced the file; its inline script writes ``images=N broken=M`` into
+    ``<pre id="image-check">`` after the page has loaded.
+    """
+    import shutil
+
+    from estimator.errors import InputError
+    results = Path(results)
+    if not results.is_file():
+        raise InputError(f"{results}: no such results file")
+    out = Path(outdir) if outdir is not None else Path("results") / "report" / results.stem
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    old = out.with_name(f".{out.name}.{os.getpid()}.old")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    try:
+        _build_report(results, tmp)
+        if out.exists():
+            if not out.is_dir():
+                raise InputError(f"{out}: exists and is not a folder")
+            os.replace(out, old)
+        os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if old.exists() and not out.exists():
+            os.replace(old, out)
+        raise
+    shutil.rmtree(old, ignore_errors=True)
+    return out / "index.html"
