@@ -119,6 +119,10 @@ class Estimate:
     residuals: Residuals
     iterations: int
     converged: bool
+    terms_unit: int = 0
+    """The IMU unit whose error terms ``terms`` are (the one that fed most samples)."""
+    terms_by_unit: dict = field(default_factory=dict)
+    """unit → terms like ``terms``, when several units fed the data (hybrid: a block each)."""
     history: list[float] = field(default_factory=list)
     """Per iteration, the largest smoothed initial-state/term correction in units of its σ."""
     options_json: str = "{}"
@@ -137,6 +141,12 @@ class Estimate:
         for name, (value, sigma) in self.terms.items():
             write_array(tg, name, value, TERM_UNITS[name], frame="platform axes")
             write_array(tg, f"{name}_sigma", sigma, TERM_UNITS[name], frame="platform axes")
+        tg.attrs["unit"] = self.terms_unit
+        for unit, terms in self.terms_by_unit.items():
+            ug = tg.require_group(f"imu/{unit}")
+            for name, (value, sigma) in terms.items():
+                write_array(ug, name, value, TERM_UNITS[name], frame="platform axes of this unit")
+                write_array(ug, f"{name}_sigma", sigma, TERM_UNITS[name], frame="platform axes of this unit")
         write_array(tg, "range_bias", self.range_bias_m, "m", description="per station")
         write_array(tg, "range_bias_sigma", self.range_bias_sigma_m, "m",
                     description="per station; 0 where not estimated")
@@ -149,7 +159,13 @@ class Estimate:
         tg = read_group(g, "terms")
         terms = {name: (read_array(tg, name), read_array(tg, f"{name}_sigma"))
                  for name in TERM_UNITS if name in tg}
-        return cls(formulation=formulation, t=read_array(g, "t"),
+        by_unit = {}
+        if "imu" in tg:
+            for unit, ug in tg["imu"].items():
+                by_unit[int(unit)] = {name: (read_array(ug, name), read_array(ug, f"{name}_sigma"))
+                                      for name in TERM_UNITS if name in ug}
+        return cls(formulation=formulation, t=read_array(g, "t"), terms_unit=int(tg.attrs.get("unit", 0)),
+                   terms_by_unit=by_unit,
                    smoothed=StateHistory.from_h5(read_group(g, "smoothed")),
                    filtered=StateHistory.from_h5(read_group(g, "filtered")), terms=terms,
                    range_bias_m=read_array(tg, "range_bias"),

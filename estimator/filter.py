@@ -140,9 +140,18 @@ class StateLayout:
     """Which error states are active and where they sit in the filter vector."""
 
     names: tuple[str, ...]        # one per active scalar state
-    full_index: np.ndarray        # active → index in the full [9 nav, 15 terms, S biases] vector
+    full_index: np.ndarray        # active → index in the full [9 nav, 15·U terms, S biases] vector
     n_stations: int
     bias_stations: np.ndarray     # stations whose range bias is a state
+    units: tuple[int, ...] = (0,)  # IMU units with an error-term block each (hybrid: every unit used)
+
+    @property
+    def bias_offset(self) -> int:
+        return N_NAV + 15 * len(self.units)
+
+    @property
+    def full_n(self) -> int:
+        return self.bias_offset + self.n_stations
 
     @property
     def n(self) -> int:
@@ -153,7 +162,8 @@ class StateLayout:
         return int(hit[0]) if len(hit) else None
 
 
-def build_layout(options: EstimatorOptions, n_stations: int, range_stations) -> StateLayout:
+def build_layout(options: EstimatorOptions, n_stations: int, range_stations,
+                 units: tuple[int, ...] = (0,)) -> StateLayout:
     names, full = [], []
     attitude = options.formulation != "classical_no_misalignment"
     for k, group in enumerate(("dr", "dv", "dtheta")):
@@ -163,19 +173,21 @@ def build_layout(options: EstimatorOptions, n_stations: int, range_stations) -> 
             names.append(f"{group}_{axis}")
             full.append(3 * k + axis_index(axis))
     sig = options.term_sigmas()
-    for b, name in enumerate(TERM_NAMES):
-        drift = name.startswith("gyro")
-        if sig[name] <= 0.0 or (drift and not attitude):
-            continue
-        for axis in "xyz":
-            names.append(f"{name}_{axis}")
-            full.append(N_NAV + 3 * b + axis_index(axis))
+    for u, unit in enumerate(units):
+        for b, name in enumerate(TERM_NAMES):
+            drift = name.startswith("gyro")
+            if sig[name] <= 0.0 or (drift and not attitude):
+                continue
+            for axis in "xyz":
+                names.append(f"{name}_{axis}" if len(units) == 1 else f"{name}_imu{unit}_{axis}")
+                full.append(N_NAV + 15 * u + 3 * b + axis_index(axis))
     stations = np.array(sorted(set(int(s) for s in range_stations)), int) \
         if options.prior_range_bias_m > 0 else np.zeros(0, int)
+    offset = N_NAV + 15 * len(units)
     for s in stations:
         names.append(f"range_bias_{s}")
-        full.append(N_NAV + 15 + s)
-    return StateLayout(tuple(names), np.asarray(full, int), n_stations, stations)
+        full.append(offset + s)
+    return StateLayout(tuple(names), np.asarray(full, int), n_stations, stations, tuple(units))
 
 
 def axis_index(axis: str) -> int:
@@ -277,21 +289,36 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     sigma = np.asarray(tracking.sigma, float)[rows]
     dt_row = t_m[rows] - t[j]
 
-    layout = build_layout(options, len(tracking.stations.name), stations[kinds == "range"])
+    # hybrid: one error-term block per IMU unit that fed the data (a unit switch changes
+    # the sensor errors, not the body rates); classical: one block (its labelled
+    # accelerations change platform at a switch — the formulation's own limitation)
+    feed = np.asarray(strapdown.unit, int)
+    dominant = int(np.bincount(feed[feed > 0]).argmax()) if np.any(feed > 0) else 0
+    feed = np.where(feed > 0, feed, dominant if dominant > 0 else 1)
+    if options.formulation == "hybrid" and len(np.unique(feed)) > 1:
+        units = tuple(int(u) for u in dict.fromkeys(feed.tolist()))     # in order of first use
+        unit_index = np.zeros(len(feed), np.int64)
+        for i, u in enumerate(units):
+            unit_index[feed == u] = i
+        first = [int(np.argmax(feed == u)) for u in units]
+    else:
+        units, unit_index, first = (int(feed[0]),), None, [0]
+    U = len(units)
+    layout = build_layout(options, len(tracking.stations.name), stations[kinds == "range"], units)
     n = layout.n
     term_sig = options.term_sigmas()
 
     # a-priori values (kept fixed across iterations: MAP Gauss–Newton) and the nominal's
     r_prior, v_prior, R_prior = initial.r_m50.copy(), initial.v_m50.copy(), inputs.q0_prior
     r0, v0, R0 = r_prior.copy(), v_prior.copy(), R_prior
-    terms = np.zeros(15)
+    terms = np.zeros((U, 15))
     bias = np.zeros(layout.n_stations)
     # platform orientation in M50 implied by the initial attitude (fixed relation to q0)
     R_x0_P = (inputs.q0_prior.inv() * Rotation.from_matrix(np.asarray(strapdown.C_platform_m50).T))
     P0_full = np.concatenate([np.full(3, options.prior_position_m ** 2),
                               np.full(3, options.prior_velocity_mps ** 2),
                               np.full(3, (options.prior_attitude_arcsec * ARCSEC) ** 2),
-                              *[np.full(3, term_sig[name] ** 2) for name in TERM_NAMES],
+                              *[np.full(3, term_sig[name] ** 2) for _ in units for name in TERM_NAMES],
                               np.full(layout.n_stations, options.prior_range_bias_m ** 2)])
     P0 = np.diag(P0_full[layout.full_index])
 
@@ -299,20 +326,38 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     postfit_reject = np.zeros(len(rows), bool)
     converged = False
     Qs = _process_noise(t[epoch_index], layout, options)      # the same every iteration
+    R_P_b = Rotation.from_quat(strapdown.q_platform_body[first], scalar_first=True)
+    nominal = None
     for iteration in range(1, options.max_iterations + 1):
         C_mp = (R0 * R_x0_P).as_matrix()
-        nominal = integrate(t, inputs.w_x, inputs.f_x, r0, v0, R0.as_quat(scalar_first=True), frames,
-                            C_m50_platform=C_mp, terms=ErrorTerms.from_vector(terms),
-                            gravity_degree=options.gravity_degree)
-        Phi_nn, Phi_ne = transition(nominal, C_mp, epoch_index, frames,
-                                    max_step_s=options.transition_step_s,
-                                    gravity_degree=options.gravity_degree)
+        if unit_index is None:
+            nominal = integrate(t, inputs.w_x, inputs.f_x, r0, v0, R0.as_quat(scalar_first=True), frames,
+                                C_m50_platform=C_mp, terms=ErrorTerms.from_vector(terms[0]),
+                                gravity_degree=options.gravity_degree)
+            Phi_nn, Phi_ne = transition(nominal, C_mp, epoch_index, frames,
+                                        max_step_s=options.transition_step_s,
+                                        gravity_degree=options.gravity_degree)
+        else:
+            # each later unit's platform in M50: the body attitude where it takes over times
+            # its resolver attitude there (from the previous nominal; the terms are small,
+            # so an arcminute here is immaterial)
+            C_mps = np.stack([C_mp] + [
+                (Rotation.from_quat((nominal if nominal is not None else integrate(
+                    t, inputs.w_x, inputs.f_x, r0, v0, R0.as_quat(scalar_first=True), frames,
+                    gravity_degree=options.gravity_degree)).q[j_u], scalar_first=True)
+                 * R_P_b[u].inv()).as_matrix() for u, j_u in enumerate(first) if u > 0])
+            nominal = integrate(t, inputs.w_x, inputs.f_x, r0, v0, R0.as_quat(scalar_first=True), frames,
+                                C_m50_platform=C_mps, terms=[ErrorTerms.from_vector(x) for x in terms],
+                                gravity_degree=options.gravity_degree, unit_index=unit_index)
+            Phi_nn, Phi_ne = transition(nominal, C_mps, epoch_index, frames,
+                                        max_step_s=options.transition_step_s,
+                                        gravity_degree=options.gravity_degree, unit_index=unit_index)
         Fs = _full_transitions(Phi_nn, Phi_ne, layout)
         y_pre, H = _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames,
                                    layout)
         x0 = np.zeros(n)
         full0 = np.concatenate([r_prior - r0, v_prior - v0, (R_prior * R0.inv()).as_rotvec(),
-                                -terms, -bias])
+                                -terms.ravel(), -bias])
         x0[:] = full0[layout.full_index]
         forward = _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options,
                            layout)
@@ -326,21 +371,22 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
             converged = True
             break
         # apply the smoothed correction at t0, re-integrate, re-linearize
-        full = np.zeros(N_NAV + 15 + layout.n_stations)
+        full = np.zeros(layout.full_n)
         full[layout.full_index] = dx0
         r0 = r0 + full[0:3]
         v0 = v0 + full[3:6]
         R0 = Rotation.from_rotvec(full[6:9]) * R0
-        terms = terms + full[9:24]
-        bias = bias + full[24:]
+        terms = terms + full[N_NAV:layout.bias_offset].reshape(U, 15)
+        bias = bias + full[layout.bias_offset:]
         postfit_reject = np.abs(postfit) > options.gate_sigma * sigma
         postfit_reject &= accepted | (reason == "post-fit")
 
     residuals = Residuals(t=t_m[rows], station=stations, kind=kinds, value=z, sigma=sigma,
                           innovation=innov, nis=nis, postfit=postfit, accepted=accepted,
                           reason=reason)
+    C_unit = [C_mp] if unit_index is None else list(C_mps)
     return _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, terms, bias,
-                   C_mp, strapdown, residuals, iteration, converged, history)
+                   C_unit, strapdown, residuals, iteration, converged, history, dominant)
 
 
 def _full_transitions(Phi_nn, Phi_ne, layout: StateLayout) -> np.ndarray:
@@ -349,9 +395,9 @@ def _full_transitions(Phi_nn, Phi_ne, layout: StateLayout) -> np.ndarray:
     idx = layout.full_index
     n = len(idx)
     # only the navigation rows differ from the identity: fill those from [Φ_nn Φ_ne 0]
-    top = np.zeros((E, N_NAV, N_NAV + 15 + layout.n_stations))
+    top = np.zeros((E, N_NAV, layout.full_n))
     top[:, :, :N_NAV] = Phi_nn
-    top[:, :, N_NAV:N_NAV + 15] = Phi_ne
+    top[:, :, N_NAV:layout.bias_offset] = Phi_ne
     nav = np.flatnonzero(idx < N_NAV)
     Phi = np.zeros((E, n, n))
     Phi[:, np.arange(n), np.arange(n)] = 1.0
@@ -396,12 +442,11 @@ def _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, fram
     y = meas.residual(kinds, z, h)
     is_range = kinds == "range"
     y = y - np.where(is_range, bias[stations], 0.0)
-    full_n = N_NAV + 15 + layout.n_stations
-    H = np.zeros((len(z), full_n))
+    H = np.zeros((len(z), layout.full_n))
     H[:, 0:3] = H6[:, :3]
     H[:, 3:6] = H6[:, 3:] + dt_row[:, None] * H6[:, :3]
     rows = np.flatnonzero(is_range)
-    H[rows, N_NAV + 15 + stations[rows]] = 1.0
+    H[rows, layout.bias_offset + stations[rows]] = 1.0
     return y, np.ascontiguousarray(H[:, layout.full_index])
 
 
@@ -470,10 +515,10 @@ def _inv_1x1(S: np.ndarray) -> np.ndarray:
     return 1.0 / S
 
 
-def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, terms, bias, C_mp,
-            strapdown, residuals, iterations, converged, history) -> Estimate:
+def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, terms, bias, C_unit,
+            strapdown, residuals, iterations, converged, history, dominant) -> Estimate:
     """States on the epochs: nominal ⊕ filtered / smoothed corrections, with covariances."""
-    full_n = N_NAV + 15 + layout.n_stations
+    full_n = layout.full_n
     idx = layout.full_index
     E = len(epoch_index)
     t_e = nominal.t[epoch_index]
@@ -508,25 +553,31 @@ def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, term
     full_P0 = np.zeros((full_n, full_n))
     full_P0[idx[:, None], idx[None, :]] = Pss[0]
     sd = np.sqrt(np.diag(full_P0))
-    out_terms = {}
-    for b, name in enumerate(TERM_NAMES):
-        sl = slice(N_NAV + 3 * b, N_NAV + 3 * b + 3)
-        out_terms[name] = (terms[3 * b:3 * b + 3] + full_x0[sl], sd[sl])
-    # the platform misalignment ε0 in nominal-platform axes: C_M50_P' = exp([ε×])·C_M50_P
     C_pm_nominal = np.asarray(strapdown.C_platform_m50, float)
-    if options.formulation == "classical_no_misalignment":
-        eps = np.zeros(3)
-        eps_sig = np.full(3, options.prior_attitude_arcsec * ARCSEC)
-    else:
-        R_mp_est = Rotation.from_rotvec(full_x0[6:9]) * Rotation.from_matrix(C_mp)
-        eps_m50 = (R_mp_est * Rotation.from_matrix(C_pm_nominal)).as_rotvec()
-        eps = C_pm_nominal @ eps_m50
-        eps_sig = np.sqrt(np.abs(np.diag(C_pm_nominal @ full_P0[6:9, 6:9] @ C_pm_nominal.T)))
-    out_terms["misalignment"] = (eps, eps_sig)
+    by_unit = {}
+    for u, unit in enumerate(layout.units):
+        out_terms = {}
+        for b, name in enumerate(TERM_NAMES):
+            sl = slice(N_NAV + 15 * u + 3 * b, N_NAV + 15 * u + 3 * b + 3)
+            out_terms[name] = (terms[u, 3 * b:3 * b + 3] + full_x0[sl], sd[sl])
+        # the platform misalignment ε0 in nominal-platform axes: C_M50_P' = exp([ε×])·C_M50_P
+        if options.formulation == "classical_no_misalignment":
+            eps = np.zeros(3)
+            eps_sig = np.full(3, options.prior_attitude_arcsec * ARCSEC)
+        else:
+            R_mp_est = Rotation.from_rotvec(full_x0[6:9]) * Rotation.from_matrix(C_unit[u])
+            eps_m50 = (R_mp_est * Rotation.from_matrix(C_pm_nominal)).as_rotvec()
+            eps = C_pm_nominal @ eps_m50
+            eps_sig = np.sqrt(np.abs(np.diag(C_pm_nominal @ full_P0[6:9, 6:9] @ C_pm_nominal.T)))
+        out_terms["misalignment"] = (eps, eps_sig)
+        by_unit[int(unit)] = out_terms
+    main_unit = dominant if dominant in by_unit else int(layout.units[0])
     nb = layout.n_stations
-    bias_out = bias + full_x0[N_NAV + 15:]
+    bias_out = bias + full_x0[layout.bias_offset:]
     return Estimate(formulation=options.formulation, t=t_e, smoothed=smoothed, filtered=filtered,
-                    terms=out_terms, range_bias_m=bias_out, range_bias_sigma_m=sd[N_NAV + 15:N_NAV + 15 + nb],
+                    terms=by_unit[main_unit], terms_unit=main_unit,
+                    terms_by_unit=by_unit if len(by_unit) > 1 else {},
+                    range_bias_m=bias_out, range_bias_sigma_m=sd[layout.bias_offset:layout.bias_offset + nb],
                     residuals=residuals, iterations=iterations, converged=converged,
                     history=history, options_json=json.dumps(options.model_dump(mode="json")))
 

@@ -230,8 +230,9 @@ def _rates(qw, qx, qy, qz, rx, ry, rz, wx, wy, wz, fx, fy, fz, Cmp, T, has_terms
 
 
 @njit(cache=True)
-def _integrate_kernel(t, w, f, r0, v0, q0, Cmp, T, has_terms, Cg, degree,
+def _integrate_kernel(t, w, f, r0, v0, q0, Cmp_u, T_u, has_terms_u, unit, Cg, degree,
                       r_out, v_out, q_out, a_out, fp_out):
+    """Cmp_u (U, 3, 3), T_u (U, 5, 3), has_terms_u (U,): per unit; interval k uses unit[k]."""
     n = t.shape[0]
     m = 4 if n >= 4 else n                                   # Lagrange stencil size
     lw = np.empty(4)
@@ -239,6 +240,10 @@ def _integrate_kernel(t, w, f, r0, v0, q0, Cmp, T, has_terms, Cg, degree,
     rx, ry, rz = r0[0], r0[1], r0[2]
     vx, vy, vz = v0[0], v0[1], v0[2]
     for k in range(n - 1):
+        u = unit[k]
+        Cmp = Cmp_u[u]
+        T = T_u[u]
+        has_terms = has_terms_u[u]
         h = t[k + 1] - t[k]
         tm = t[k] + 0.5 * h
         # 4-point cubic Lagrange weights at the mid-interval time (one-sided at the ends)
@@ -327,6 +332,10 @@ def _integrate_kernel(t, w, f, r0, v0, q0, Cmp, T, has_terms, Cg, degree,
         qz *= nq
 
     k = n - 1
+    u = unit[k]
+    Cmp = Cmp_u[u]
+    T = T_u[u]
+    has_terms = has_terms_u[u]
     r_out[k, 0] = rx
     r_out[k, 1] = ry
     r_out[k, 2] = rz
@@ -347,8 +356,55 @@ def _integrate_kernel(t, w, f, r0, v0, q0, Cmp, T, has_terms, Cg, degree,
     fp_out[k, 2] = a1[12]
 
 
+def _check_unit_index(unit_index, n) -> np.ndarray:
+    """(N,) int64 unit of each sample's interval (range checked once U is known)."""
+    idx = np.asarray(unit_index)
+    if idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer):
+        raise InputError(f"unit_index: expected a 1-D integer array, got shape {idx.shape} "
+                         f"dtype {idx.dtype}")
+    if len(idx) != n:
+        raise InputError(f"unit_index: {len(idx)} entries, expected one per sample ({n})")
+    return np.ascontiguousarray(idx, dtype=np.int64)
+
+
+def _check_unit_range(idx, n_units) -> None:
+    bad = (idx < 0) | (idx >= n_units)
+    if bad.any():
+        k = _first_bad(bad)
+        raise InputError(f"unit_index: sample {k} ({idx[k]}) is not a unit index 0…{n_units - 1} "
+                         f"({n_units} units)")
+
+
+def _check_rotations(name, C) -> np.ndarray:
+    """(U, 3, 3) per-unit rotation matrices, U ≥ 1."""
+    C = np.ascontiguousarray(C, dtype=float)
+    if C.ndim != 3 or C.shape[1:] != (3, 3) or C.shape[0] < 1:
+        raise InputError(f"{name}: shape {C.shape}, expected (U, 3, 3) with unit_index")
+    for u in range(C.shape[0]):
+        _check_rotation(f"{name}[{u}]", C[u])
+    return C
+
+
+def _check_terms(name, terms, n_units) -> np.ndarray:
+    """(U, 5, 3) stacked :meth:`ErrorTerms.as_vector` of a sequence of U ErrorTerms (None = 0)."""
+    if terms is None:
+        return np.zeros((n_units, 5, 3))
+    if isinstance(terms, ErrorTerms) or not hasattr(terms, "__len__"):
+        raise InputError(f"{name}: {type(terms).__name__}, expected a sequence of {n_units} "
+                         f"ErrorTerms with unit_index")
+    if len(terms) != n_units:
+        raise InputError(f"{name}: {len(terms)} entries, expected one ErrorTerms per unit ({n_units})")
+    out = np.empty((n_units, 5, 3))
+    for u, tu in enumerate(terms):
+        tu = ErrorTerms() if tu is None else tu
+        if not isinstance(tu, ErrorTerms):
+            raise InputError(f"{name}[{u}]: {type(tu).__name__}, expected ErrorTerms")
+        out[u] = tu.as_vector().reshape(5, 3)
+    return out
+
+
 def integrate(t, w_x, f_x, r0, v0, q0, frames, *, C_m50_platform=None, terms=None,
-              gravity_degree=2) -> Nominal:
+              gravity_degree=2, unit_index=None) -> Nominal:
     """Integrate the strapdown equations in M50 from (r0, v0, q0) at t[0].
 
     Parameters
@@ -361,9 +417,16 @@ def integrate(t, w_x, f_x, r0, v0, q0, frames, *, C_m50_platform=None, terms=Non
     q0 : (4,) scalar-first C_M50_X at t[0] (normalized here).
     frames : :class:`estimator.frames.EarthFrames` (gravity in the spin frame).
     C_m50_platform : (3, 3) estimated actual-platform orientation in M50, constant
-        (default: C_M50_X at t[0]).
-    terms : :class:`ErrorTerms` removed as the paper's eqs. 4–5 (default: none).
+        (default: C_M50_X at t[0]); with ``unit_index`` (U, 3, 3), one per unit.
+    terms : :class:`ErrorTerms` removed as the paper's eqs. 4–5 (default: none); with
+        ``unit_index`` a sequence of U ErrorTerms (None, or a None entry: zeros).
     gravity_degree : 2 (JSBSim's J2), 3 or 4.
+    unit_index : optional (N,) integer unit of each sample (data from several IMU units,
+        e.g. ``StrapdownData.unit``). The interval k → k+1 (all four RK4 stages) uses unit
+        ``unit_index[k]``'s C and terms, as do ``a_sf[k]`` and ``f_platform[k]``; the last
+        entry sets only ``a_sf[N-1]``, ``f_platform[N-1]``. U = len(C_m50_platform), else
+        len(terms), else max(unit_index) + 1 (every unit's C then defaults to C_M50_X(t0)).
+        None: one unit, exactly the single-unit arithmetic.
 
     Classical RK4 per input interval, mid-interval inputs by 4-point cubic Lagrange
     interpolation (Savage, *Strapdown Analytics* §7.1); q renormalized every step.
@@ -380,20 +443,35 @@ def integrate(t, w_x, f_x, r0, v0, q0, frames, *, C_m50_platform=None, terms=Non
         raise InputError(f"q0: norm {nq:.3g} is not that of a unit quaternion")
     q0 = q0 / nq
     degree = _check_degree(gravity_degree)
-    Cmp = quat_to_matrix(q0) if C_m50_platform is None else C_m50_platform
-    Cmp = _check_rotation("C_m50_platform", Cmp)
-    terms = ErrorTerms() if terms is None else terms
-    if not isinstance(terms, ErrorTerms):
-        raise InputError(f"terms: {type(terms).__name__}, expected ErrorTerms")
-    T = np.ascontiguousarray(terms.as_vector().reshape(5, 3))
-    has_terms = bool(np.any(T != 0.0))
+    if unit_index is None:
+        Cmp = quat_to_matrix(q0) if C_m50_platform is None else C_m50_platform
+        Cmp = _check_rotation("C_m50_platform", Cmp)[None]
+        terms = ErrorTerms() if terms is None else terms
+        if not isinstance(terms, ErrorTerms):
+            raise InputError(f"terms: {type(terms).__name__}, expected ErrorTerms")
+        T = np.ascontiguousarray(terms.as_vector().reshape(1, 5, 3))
+        unit = np.zeros(n, dtype=np.int64)
+    else:
+        unit = _check_unit_index(unit_index, n)
+        if C_m50_platform is not None:
+            Cmp = _check_rotations("C_m50_platform", C_m50_platform)
+            n_units = Cmp.shape[0]
+        elif terms is not None and hasattr(terms, "__len__") and not isinstance(terms, ErrorTerms):
+            n_units = len(terms)
+        else:
+            n_units = int(unit.max()) + 1 if unit.min() >= 0 else 1
+        T = _check_terms("terms", terms, n_units)
+        _check_unit_range(unit, n_units)
+        if C_m50_platform is None:
+            Cmp = np.ascontiguousarray(np.broadcast_to(quat_to_matrix(q0), (n_units, 3, 3)))
+    has_terms = np.ascontiguousarray(np.any(T != 0.0, axis=(1, 2)))
     Cg = np.ascontiguousarray(frames.C_m50_jsb.as_matrix())
     r = np.empty((n, 3))
     v = np.empty((n, 3))
     q = np.empty((n, 4))
     a = np.empty((n, 3))
     fp = np.empty((n, 3))
-    _integrate_kernel(t, w_x, f_x, r0, v0, q0, Cmp, T, has_terms, Cg, degree, r, v, q, a, fp)
+    _integrate_kernel(t, w_x, f_x, r0, v0, q0, Cmp, T, has_terms, unit, Cg, degree, r, v, q, a, fp)
     return Nominal(t=t, r=r, v=v, q=q, a_sf=a, f_platform=fp)
 
 
@@ -401,14 +479,12 @@ def integrate(t, w_x, f_x, r0, v0, q0, frames, *, C_m50_platform=None, terms=Non
 
 
 @njit(cache=True)
-def _F_at(i, r, a, fp, Cmp, Cg, degree, G, Fnn, Fne):
-    """Continuous error dynamics F = [F_nn F_ne] at sample i (DESIGN.md error state)."""
+def _Fnn_at(i, r, a, Cg, degree, G, Fnn):
+    """Navigation block F_nn of the continuous error dynamics at sample i (DESIGN.md)."""
     gravity_gradient_m50_scalar(r[i, 0], r[i, 1], r[i, 2], Cg, degree, G)
     for p in range(9):
         for c in range(9):
             Fnn[p, c] = 0.0
-        for c in range(15):
-            Fne[p, c] = 0.0
     for p in range(3):
         Fnn[p, 3 + p] = 1.0                                 # δṙ = δv
         for c in range(3):
@@ -420,15 +496,37 @@ def _F_at(i, r, a, fp, Cmp, Cg, degree, G, Fnn, Fne):
     Fnn[4, 8] = ax
     Fnn[5, 6] = ay
     Fnn[5, 7] = -ax
+
+
+@njit(cache=True)
+def _Fne_of(Cmp, f0, f1, f2, Fne):
+    """Error-term block F_ne (9, 15) of one unit from its C_M50_P and f_P."""
+    for p in range(9):
+        for c in range(15):
+            Fne[p, c] = 0.0
     for p in range(3):
         for c in range(3):
             C = Cmp[p, c]
-            f = fp[i, c]
+            f = f0 if c == 0 else (f1 if c == 1 else f2)
             Fne[3 + p, 3 + c] = -C                          # accel bias
             Fne[3 + p, 6 + c] = -C * f                      # accel scale
             Fne[6 + p, c] = C                               # gyro bias (drift)
             Fne[6 + p, 9 + c] = C * f                       # g-sensitive drift
             Fne[6 + p, 12 + c] = C * f * f                  # g²-sensitive drift
+
+
+@njit(cache=True)
+def _Fne_at(i, u, unit, a, fp, Cmp_u, Fne):
+    """F_ne of unit u at sample i: f_P from the nominal when sample i is unit u's, else
+    Cᵀ_M50_P(u)·a_sf (the end sample of u's last interval, already another unit's)."""
+    Cmp = Cmp_u[u]
+    if unit[i] == u:
+        _Fne_of(Cmp, fp[i, 0], fp[i, 1], fp[i, 2], Fne)
+    else:
+        f0 = Cmp[0, 0] * a[i, 0] + Cmp[1, 0] * a[i, 1] + Cmp[2, 0] * a[i, 2]
+        f1 = Cmp[0, 1] * a[i, 0] + Cmp[1, 1] * a[i, 1] + Cmp[2, 1] * a[i, 2]
+        f2 = Cmp[0, 2] * a[i, 0] + Cmp[1, 2] * a[i, 1] + Cmp[2, 2] * a[i, 2]
+        _Fne_of(Cmp, f0, f1, f2, Fne)
 
 
 @njit(cache=True)
@@ -444,7 +542,9 @@ def _matmul(A, B, out):
 
 
 @njit(cache=True)
-def _transition_kernel(t, r, a, fp, Cmp, epochs, Cg, degree, max_step, Phi_nn, Phi_ne):
+def _transition_kernel(t, r, a, fp, Cmp_u, unit, epochs, Cg, degree, max_step, Phi_nn, Phi_ne):
+    """Cmp_u (U, 3, 3); Phi_ne (E, 9, 15U), block u driven on the sub-steps of unit u."""
+    nc = Phi_ne.shape[2]
     G = np.empty((3, 3))
     Fnn0 = np.empty((9, 9))
     Fne0 = np.empty((9, 15))
@@ -458,14 +558,14 @@ def _transition_kernel(t, r, a, fp, Cmp, epochs, Cg, degree, max_step, Phi_nn, P
     Ane = np.empty((9, 15))
     Bd = np.empty((9, 15))
     Pnn = np.empty((9, 9))
-    Pne = np.empty((9, 15))
+    Pne = np.empty((9, nc))
     Tnn = np.empty((9, 9))
-    Tne = np.empty((9, 15))
+    Tne = np.empty((9, nc))
     E = epochs.shape[0]
     for p in range(9):
         for c in range(9):
             Phi_nn[0, p, c] = 1.0 if p == c else 0.0
-        for c in range(15):
+        for c in range(nc):
             Phi_ne[0, p, c] = 0.0
     tol = 1e-9 * max_step
     for e in range(1, E):
@@ -474,16 +574,22 @@ def _transition_kernel(t, r, a, fp, Cmp, epochs, Cg, degree, max_step, Phi_nn, P
         for p in range(9):
             for c in range(9):
                 Pnn[p, c] = 1.0 if p == c else 0.0
-            for c in range(15):
+            for c in range(nc):
                 Pne[p, c] = 0.0
         ia = i0
-        _F_at(ia, r, a, fp, Cmp, Cg, degree, G, Fnn0, Fne0)
+        u = unit[ia]
+        _Fnn_at(ia, r, a, Cg, degree, G, Fnn0)
+        _Fne_at(ia, u, unit, a, fp, Cmp_u, Fne0)
         while ia < i1:
+            if unit[ia] != u:                               # a unit switch at sample ia
+                u = unit[ia]
+                _Fne_at(ia, u, unit, a, fp, Cmp_u, Fne0)
             ib = ia + 1                                     # ≥ one sample interval
-            while ib < i1 and t[ib + 1] - t[ia] <= max_step + tol:
-                ib += 1
+            while ib < i1 and unit[ib] == u and t[ib + 1] - t[ia] <= max_step + tol:
+                ib += 1                                     # … of one unit only
             dt = t[ib] - t[ia]
-            _F_at(ib, r, a, fp, Cmp, Cg, degree, G, Fnn1, Fne1)
+            _Fnn_at(ib, r, a, Cg, degree, G, Fnn1)
+            _Fne_at(ib, u, unit, a, fp, Cmp_u, Fne1)
             for p in range(9):                              # F averaged over the two ends
                 for c in range(9):
                     Fd[p, c] = 0.5 * (Fnn0[p, c] + Fnn1[p, c]) * dt
@@ -500,11 +606,14 @@ def _transition_kernel(t, r, a, fp, Cmp, epochs, Cg, degree, max_step, Phi_nn, P
             _matmul(M, Bd, Ane)
             _matmul(Ann, Pne, Tne)
             _matmul(Ann, Pnn, Tnn)
+            c0 = 15 * u
             for p in range(9):
                 for c in range(9):
                     Pnn[p, c] = Tnn[p, c]
+                for c in range(nc):
+                    Pne[p, c] = Tne[p, c]
                 for c in range(15):
-                    Pne[p, c] = Tne[p, c] + Ane[p, c]
+                    Pne[p, c0 + c] = Tne[p, c0 + c] + Ane[p, c]
             ia = ib
             for p in range(9):
                 for c in range(9):
@@ -514,12 +623,12 @@ def _transition_kernel(t, r, a, fp, Cmp, epochs, Cg, degree, max_step, Phi_nn, P
         for p in range(9):
             for c in range(9):
                 Phi_nn[e, p, c] = Pnn[p, c]
-            for c in range(15):
+            for c in range(nc):
                 Phi_ne[e, p, c] = Pne[p, c]
 
 
 def transition(nominal: Nominal, C_m50_platform, epoch_index, frames, *, max_step_s=0.1,
-               gravity_degree=2) -> tuple[np.ndarray, np.ndarray]:
+               gravity_degree=2, unit_index=None) -> tuple[np.ndarray, np.ndarray]:
     """Error-state transition from filter epoch e−1 to e along ``nominal``.
 
     Error state: δr, δv (true − nominal, M50), δθ with C_true = exp([δθ×])·C_nominal
@@ -534,14 +643,28 @@ def transition(nominal: Nominal, C_m50_platform, epoch_index, frames, *, max_ste
     of at most ``max_step_s`` ending on sample times (at least one sample interval), F
     averaged over each sub-step's ends, A = I + FΔ + F²Δ²/2 + F³Δ³/6 in blocks.
 
-    Returns ``Phi_nn`` (E, 9, 9) and ``Phi_ne`` (E, 9, 15); entry 0 is I / 0.
+    With ``unit_index`` ((N,) integers, as given to :func:`integrate`), C_m50_platform is
+    (U, 3, 3) and there are 15 error terms per unit: columns 15u:15u+15 of ``Phi_ne`` are
+    the sensitivity to unit u's terms, driven only on the intervals k with
+    ``unit_index[k] == u``. Sub-steps never cross a sample where the unit changes; at the
+    end sample of a unit's last interval (already the next unit's) its f_P is
+    C_M50_P(u)ᵀ·a_sf.
+
+    Returns ``Phi_nn`` (E, 9, 9) and ``Phi_ne`` (E, 9, 15), with ``unit_index``
+    (E, 9, 15·U); entry 0 is I / 0.
     """
     t = np.ascontiguousarray(nominal.t, dtype=float)
     n = len(t)
     r = _check_series("nominal.r", nominal.r, n)
     a = _check_series("nominal.a_sf", nominal.a_sf, n)
     fp = _check_series("nominal.f_platform", nominal.f_platform, n)
-    Cmp = _check_rotation("C_m50_platform", C_m50_platform)
+    if unit_index is None:
+        Cmp = _check_rotation("C_m50_platform", C_m50_platform)[None]
+        unit = np.zeros(n, dtype=np.int64)
+    else:
+        unit = _check_unit_index(unit_index, n)
+        Cmp = _check_rotations("C_m50_platform", C_m50_platform)
+        _check_unit_range(unit, Cmp.shape[0])
     degree = _check_degree(gravity_degree)
     idx = np.asarray(epoch_index)
     if idx.ndim != 1 or len(idx) < 1 or not np.issubdtype(idx.dtype, np.integer):
@@ -561,6 +684,6 @@ def transition(nominal: Nominal, C_m50_platform, epoch_index, frames, *, max_ste
     Cg = np.ascontiguousarray(frames.C_m50_jsb.as_matrix())
     E = len(idx)
     Phi_nn = np.empty((E, N_NAV, N_NAV))
-    Phi_ne = np.empty((E, N_NAV, N_TERMS))
-    _transition_kernel(t, r, a, fp, Cmp, idx, Cg, degree, float(max_step_s), Phi_nn, Phi_ne)
+    Phi_ne = np.empty((E, N_NAV, N_TERMS * Cmp.shape[0]))
+    _transition_kernel(t, r, a, fp, Cmp, unit, idx, Cg, degree, float(max_step_s), Phi_nn, Phi_ne)
     return Phi_nn, Phi_ne

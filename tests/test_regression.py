@@ -69,12 +69,16 @@ def test_gap_is_contained(suite):
     print(f"\nBET attitude rms with the gap / without: {m['gap.bet_att_rms_deg_ratio']:.2f}")
 
 
-def test_failed_unit_is_excluded_within_10_s(suite):
+def test_failed_unit_is_excluded_within_10_s_and_the_bet_holds(suite):
+    """IMU 1 takes over at 996 s with its own error-term states (hybrid): the tracked arc
+    within 10 % of the no-failure run; the whole entry consistent with its formal σ (IMU 1's
+    errors are another draw than IMU 2's: a different world in blackout, reported)."""
     m = suite("imu_failure")
     assert m["failure.units_excluded"] == 1 and abs(m["failure.excluded_after_s"]) <= 10.0
-    assert abs(m["failure.bet_tracked_pos_rms_m_ratio"] - 1.0) <= 0.25
-    print(f"\nBET with the failure / without: tracked {m['failure.bet_tracked_pos_rms_m_ratio']:.2f}, "
-          f"whole {m['failure.bet_pos_rms_m_ratio']:.2f} (one set of error terms for two units)")
+    assert abs(m["failure.bet_tracked_pos_rms_m_ratio"] - 1.0) <= 0.10
+    assert m["bet.pos_rms_m"] <= 1.5 * m["bet.sigma_pos_rms_m"] and m["bet.within_3sigma_fraction"] >= 0.95
+    print(f"\nBET with the failure / without: tracked {m['failure.bet_tracked_pos_rms_m_ratio']:.3f}, "
+          f"whole {m['failure.bet_pos_rms_m_ratio']:.3f}")
 
 
 def test_every_radar_outlier_is_rejected_and_no_good_point(suite):
