@@ -194,10 +194,6 @@ def axis_index(axis: str) -> int:
     return "xyz".index(axis)
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
 # ------------------------------------------------------------------------- inputs
 
 @dataclass
