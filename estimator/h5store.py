@@ -30,28 +30,108 @@ def write_array(group: h5py.Group, name: str, data, units: str, **attrs) -> h5py
 
 
 def read_group(parent: h5py.Group, key: str) -> h5py.Group:
-    """Group ``key`` of ``parent``; raise :class:`InputError` naming it if absent."""
+    """Group ``key`` of ``parent``; raise :class:`InputError` naming it if absent or not a group."""
     if key not in parent:
         raise InputError(f"{parent.file.filename}: missing group /{key}")
-    return parent[key]
+    g = parent[key]
+    if not isinstance(g, h5py.Group):
+        raise InputError(f"{parent.file.filename}: {g.name} is a dataset, expected a group")
+    return g
 
 
 def read_array(group: h5py.Group, name: str, shape_tail: tuple[int, ...] | None = None,
                dtype=float) -> np.ndarray:
     """Read dataset ``name``; raise :class:`InputError` naming it if absent or misshapen."""
+    fname = group.file.filename
     if name not in group:
-        raise InputError(f"{group.file.filename}: missing dataset {group.name.rstrip('/')}/{name}")
+        raise InputError(f"{fname}: missing dataset {group.name.rstrip('/')}/{name}")
     ds = group[name]
-    arr = ds[()]
-    if dtype is str:
-        arr = np.asarray([v.decode() if isinstance(v, bytes) else str(v) for v in np.atleast_1d(arr)],
-                         dtype=str)
-    elif dtype is not None:
-        arr = np.asarray(arr, dtype=dtype)
+    if not isinstance(ds, h5py.Dataset):
+        raise InputError(f"{fname}: {ds.name} is a group, expected a dataset")
+    try:
+        arr = ds[()]
+    except (OSError, RuntimeError, ValueError, TypeError) as exc:
+        raise InputError(f"{fname}: dataset {ds.name} cannot be read ({exc.__class__.__name__})") from None
+    try:
+        if dtype is str:
+            arr = np.asarray([v.decode() if isinstance(v, bytes) else str(v) for v in np.atleast_1d(arr)],
+                             dtype=str)
+        elif dtype is not None:
+            if arr.dtype.kind not in "biuf":
+                raise TypeError(arr.dtype)
+            arr = np.asarray(arr, dtype=dtype)
+    except (TypeError, ValueError, UnicodeDecodeError):
+        raise InputError(f"{fname}: dataset {ds.name} has dtype {ds.dtype}, "
+                         f"expected {getattr(dtype, '__name__', dtype)}") from None
     if shape_tail is not None and tuple(arr.shape[1:]) != tuple(shape_tail):
         raise InputError(f"{group.file.filename}: dataset {ds.name} has shape {arr.shape}, "
                          f"expected (N, {', '.join(map(str, shape_tail))})")
     return arr
+
+
+def check_output(output: str | os.PathLike, inputs=(), flag: str = "-o", directory: bool = False) -> Path:
+    """Refuse an output path before any work is done; return it as a :class:`Path`.
+
+    Refused (one-line :class:`InputError` naming ``output``): the same path or the same
+    file (inode) as any existing input; an existing directory (a file is expected) or an
+    existing file (``directory=True``: a folder is expected); a location that cannot be
+    created or written (under a file, a read-only folder, /proc …): a probe file is
+    created and removed in the nearest existing folder. Missing folders are created
+    later, by the writer.
+    """
+    out = Path(output)
+    for p in inputs:
+        if p is None:
+            continue
+        p = Path(p)
+        same = out.resolve() == p.resolve()
+        if not same and out.exists() and p.exists():
+            with contextlib.suppress(OSError):
+                same = os.path.samefile(out, p)
+        if same:
+            raise InputError(f"{out}: {flag} would overwrite the input {p}; choose another output")
+    if directory:
+        if out.exists() and not out.is_dir():
+            raise InputError(f"{out}: {flag} is an existing file, expected a folder")
+    elif out.is_dir():
+        raise InputError(f"{out}: {flag} is a folder, expected a file name")
+    folder = out if directory else out.parent
+    folder = Path(os.path.abspath(folder))
+    while not folder.exists():
+        if folder.parent == folder:
+            break
+        folder = folder.parent
+    if not folder.is_dir():
+        raise InputError(f"{out}: {flag} lies under {folder}, which is a file, not a folder")
+    import tempfile
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".bet-probe-", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise InputError(f"{out}: {flag} is not writable ({folder}: {exc.strerror or exc})") from None
+    return out
+
+
+def _remove_stale(path: Path) -> None:
+    """Remove temporary siblings ``path.<pid>.tmp`` left by a killed process (SIGKILL)."""
+    import glob
+    for tmp in path.parent.glob(glob.escape(path.name) + ".*.tmp"):
+        pid = tmp.name[len(path.name) + 1:-len(".tmp")]
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+        except OSError:
+            pass
+
+
+interrupted = False
+"""Set by the command line's SIGINT/SIGTERM handler: a file being written is then never
+renamed into place, even if the interrupt was swallowed somewhere (a ``__del__``)."""
 
 
 @contextlib.contextmanager
@@ -63,6 +143,7 @@ def atomic_h5(path: str | os.PathLike, mode: str = "w"):
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale(path)
     tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
     if mode == "a" and path.exists():
         import shutil
@@ -73,11 +154,28 @@ def atomic_h5(path: str | os.PathLike, mode: str = "w"):
     try:
         with h5py.File(tmp, h5mode) as f:
             yield f
+        if interrupted:
+            raise KeyboardInterrupt
         os.replace(tmp, path)
     except BaseException:
+        _unlink_uninterrupted(tmp)
+        raise
+
+
+def _unlink_uninterrupted(tmp: Path) -> None:
+    """Remove ``tmp`` with SIGINT and SIGTERM held off (a second Ctrl-C must not keep it)."""
+    import signal
+    blocked = {signal.SIGINT, signal.SIGTERM}
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, blocked)
+    except (AttributeError, OSError, ValueError):
+        old = None
+    try:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
-        raise
+    finally:
+        if old is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def open_h5(path: str | os.PathLike) -> h5py.File:

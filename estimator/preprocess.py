@@ -60,7 +60,7 @@ class PreprocessWarning(UserWarning):
 class PreprocessOptions(BaseModel):
     """Preprocessor options (the ``preprocess`` section of a scenario, or ``bet preprocess`` flags)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     attitude_path: Literal["rotation", "euler"] = Field(
         "rotation", description="rotation: RotationSpline of C_P_b; euler: 3-2-1 angles + eq. 3")
@@ -407,10 +407,17 @@ def preprocess(platforms: PlatformData | Sequence[PlatformData],
         reports[data.unit] = report
         if report.n_rejected:
             _warn(messages, report.describe())
+        if report.used.sum() < 4 and len(platforms) > 1:
+            # a dead unit (e.g. a gap over the whole flight) is left out; the others carry on
+            _warn(messages, f"imu {data.unit}: only {int(report.used.sum())} usable samples "
+                            f"(need ≥ 4); unit not used")
+            continue
         fits[data.unit] = fit = PlatformFit(data, options, report)
         if options.attitude_path == "euler" and fit.max_pitch_deg > options.euler_warn_pitch_deg:
             _warn(messages, f"imu {data.unit}: Euler pitch reaches {fit.max_pitch_deg:.2f}° "
                             f"(eq. 3 is singular at ±90°); use attitude_path: rotation")
+    if not fits:
+        raise InputError("preprocess: no IMU unit has ≥ 4 usable samples")
     first = min(f.span[0] for f in fits.values())
     last = max(f.span[1] for f in fits.values())
     if t is None:
@@ -516,15 +523,20 @@ def write_report(parent, result: Preprocessed, options: PreprocessOptions):
 def preprocess_file(sensors_path, output_path, options: PreprocessOptions | None = None) -> Preprocessed:
     """Read every ``/imu/N`` of a sensors file, preprocess, write ``/strapdown`` and ``/preprocess``
     atomically to ``output_path`` (root attributes such as ``epoch_utc`` are copied)."""
-    from estimator.h5store import atomic_h5, open_h5
+    from estimator.h5store import atomic_h5, check_output, open_h5
     options = options or PreprocessOptions()
+    check_output(output_path, [sensors_path], flag="output")
     with open_h5(sensors_path) as f:
         numbers = PlatformData.units_in(f)
         if not numbers:
             raise InputError(f"{sensors_path}: no /imu/N groups (platform data)")
         platforms = [PlatformData.from_h5(f, n) for n in numbers]
         attrs = dict(f.attrs)
-    result = preprocess(platforms, options)
+    try:
+        result = preprocess(platforms, options)
+    except InputError as exc:
+        text = str(exc)
+        raise InputError(text if text.startswith(str(sensors_path)) else f"{sensors_path}: {text}") from None
     with atomic_h5(output_path) as out:
         for key, value in attrs.items():
             out.attrs[key] = value

@@ -79,16 +79,40 @@ class PlatformData:
     def from_h5(cls, parent: h5py.Group, unit: int) -> "PlatformData":
         key = f"imu/{unit}"
         g = read_group(parent, key)
+        fname = parent.file.filename
         t = read_array(g, "t")
         valid = read_array(g, "valid", dtype=bool) if "valid" in g else np.ones(len(t), bool)
-        return cls(unit=unit, t=t, v_m50=read_array(g, "v_m50", (3,)),
-                   q_body_platform=read_array(g, "q_body_platform", (4,)), valid=valid,
-                   C_platform_m50=read_array(g, "C_platform_m50"))
+        C = read_array(g, "C_platform_m50")
+        for name, arr, shape in (("t", t, "(N,)"), ("valid", valid, "(N,)")):
+            if arr.ndim != 1:
+                raise InputError(f"{fname}: dataset /{key}/{name} has shape {arr.shape}, expected {shape}")
+        if C.shape != (3, 3):
+            raise InputError(f"{fname}: dataset /{key}/C_platform_m50 has shape {C.shape}, expected (3, 3)")
+        try:
+            return cls(unit=unit, t=t, v_m50=read_array(g, "v_m50", (3,)),
+                       q_body_platform=read_array(g, "q_body_platform", (4,)), valid=valid,
+                       C_platform_m50=C)
+        except InputError as exc:
+            text = str(exc)
+            raise InputError(text if text.startswith(fname) else f"{fname}: {text}") from None
 
     @staticmethod
     def units_in(parent: h5py.Group) -> list[int]:
-        """The IMU unit numbers present under ``/imu``."""
-        return sorted(int(k) for k in parent["imu"].keys()) if "imu" in parent else []
+        """The IMU unit numbers present under ``/imu`` (each a group ``/imu/<positive integer>``);
+        :class:`InputError` naming the file if ``/imu`` is not a group or holds anything else."""
+        if "imu" not in parent:
+            return []
+        g = parent["imu"]
+        fname = parent.file.filename
+        if not isinstance(g, h5py.Group):
+            raise InputError(f"{fname}: /imu is a dataset, expected a group of /imu/N unit groups")
+        units = []
+        for k in g.keys():
+            if not (k.isdigit() and int(k) >= 1) or not isinstance(g[k], h5py.Group):
+                raise InputError(f"{fname}: /imu/{k} is not an IMU unit group "
+                                 f"(expected groups /imu/1, /imu/2, …)")
+            units.append(int(k))
+        return sorted(units)
 
 
 @dataclass

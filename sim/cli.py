@@ -6,6 +6,7 @@ Bad input ends with one line on stderr naming the file and field, and exit statu
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 
@@ -15,6 +16,30 @@ from estimator.errors import InputError
 def _scenario(args):
     from sim.scenario import load_scenario
     return load_scenario(args.scenario, args.set or ())
+
+
+def _output(output, *inputs, flag: str = "-o", directory: bool = False) -> Path:
+    """The checked output location (before any work): never an input, writable (h5store.check_output)."""
+    from estimator.h5store import check_output
+    return check_output(output, inputs, flag=flag, directory=directory)
+
+
+def _finite_json(value):
+    """``value`` with every NaN/±inf float replaced by None (JSON has no NaN: printed as null)."""
+    import math
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_json(v) for v in value]
+    return value
+
+
+def _dumps(value) -> str:
+    """One JSON object for stdout: strict JSON (non-finite numbers as null)."""
+    import json
+    return json.dumps(_finite_json(value), allow_nan=False)
 
 
 def cmd_validate(args) -> int:
@@ -27,6 +52,7 @@ def cmd_truth(args) -> int:
     from sim.results import results_file
     from sim.truth import fly
     scenario = _scenario(args)
+    _output(args.output, args.scenario)
     truth = fly(scenario)
     with results_file(args.output, scenario) as f:
         truth.to_h5(f)
@@ -40,11 +66,12 @@ def cmd_sense(args) -> int:
     from sim.sensors import sense
     from sim.truth import Truth
     scenario = _scenario(args)
+    _output(args.output, args.scenario, args.truth)
     with open_h5(args.truth) as f:
         epoch = f.attrs.get("epoch_utc")
         if epoch is not None and str(epoch) != scenario.epoch_utc:
-            raise InputError(f"{args.truth}: epoch_utc {epoch!s} differs from the scenario's "
-                             f"{scenario.epoch_utc}")
+            raise InputError(f"{args.scenario}: epoch_utc {scenario.epoch_utc} differs from "
+                             f"{args.truth}'s {epoch!s}")
         truth = Truth.from_h5(f)
     sensors = sense(scenario, truth)
     with results_file(args.output, scenario) as f:
@@ -61,12 +88,16 @@ def cmd_sense(args) -> int:
 def cmd_preprocess(args) -> int:
     import yaml
     from estimator.preprocess import options_from, preprocess_file
+    _output(args.output, args.sensors)
     fields = {}
     for assignment in args.option or ():
         if "=" not in assignment:
             raise InputError(f"--option {assignment!r}: expected key=value")
         key, text = assignment.split("=", 1)
-        fields[key.strip()] = yaml.safe_load(text)
+        try:
+            fields[key.strip()] = yaml.safe_load(text)
+        except yaml.YAMLError:
+            raise InputError(f"--option {key.strip()}: the value {text!r} is not valid YAML") from None
     for key, value in (("rate_hz", args.rate), ("attitude_path", args.path),
                        ("smoothing", args.smoothing), ("unit", args.unit),
                        ("selection", args.selection), ("t_start_s", args.start),
@@ -83,12 +114,12 @@ def cmd_preprocess(args) -> int:
 
 
 def cmd_run(args) -> int:
-    import json
-    from sim.runner import run, summary_table
+    from sim.runner import default_output, run, summary_table
     scenario = _scenario(args)
-    result = run(scenario, args.output)
+    output = _output(args.output or default_output(scenario), args.scenario)
+    result = run(scenario, output)
     if args.json:
-        print(json.dumps(result.summary))
+        print(_dumps(result.summary))
     else:
         print(summary_table(result.summary))
     return 0
@@ -103,9 +134,7 @@ def cmd_estimate(args) -> int:
     from estimator.h5store import atomic_h5, open_h5
     source = args.file
     output = args.output or source.with_name(source.stem + ".bet.h5")
-    inputs = [source] + ([args.tracking] if args.tracking else [])
-    if any(output.resolve() == p.resolve() for p in inputs if p.exists()):
-        raise InputError(f"{output}: the output would overwrite an input file; choose another -o")
+    _output(output, source, args.tracking)
     fields = {"formulation": args.formulation} if args.formulation else {}
     options = options_from(fields)
     strapdown, tracking, initial, frames = read_inputs(source, args.tracking)
@@ -143,7 +172,7 @@ def cmd_estimate(args) -> int:
         est.to_h5(out)
         out.attrs["estimate_summary_json"] = json.dumps(summary)
     if args.json:
-        print(json.dumps(summary))
+        print(_dumps(summary))
     else:
         print(f"wrote {output}: /estimate/{est.formulation}, {len(est.t)} epochs, "
               f"{est.iterations} iterations ({'converged' if est.converged else 'NOT converged'}), "
@@ -156,7 +185,6 @@ def cmd_estimate(args) -> int:
 
 
 def cmd_montecarlo(args) -> int:
-    import json
     from sim.montecarlo import montecarlo, run_scenario
     scenario = _scenario(args)
     if args.workers is not None and args.workers < 1:
@@ -166,15 +194,15 @@ def cmd_montecarlo(args) -> int:
         if args.run < 0:
             raise InputError(f"--run {args.run}: run indices start at 0")
         one = run_scenario(scenario, args.run)
-        output = args.output or Path("results") / f"{scenario.name}_run{args.run}.h5"
+        output = _output(args.output or Path("results") / f"{scenario.name}_run{args.run}.h5", args.scenario)
         result = run(one, output)
-        print(json.dumps(result.summary) if args.json else summary_table(result.summary))
+        print(_dumps(result.summary) if args.json else summary_table(result.summary))
         return 0
-    output = args.output or Path("results") / f"{scenario.name}_mc.h5"
+    output = _output(args.output or Path("results") / f"{scenario.name}_mc.h5", args.scenario)
     stats = montecarlo(scenario, args.n, output, workers=args.workers, scheduler=args.scheduler,
                        force=args.force, progress=not args.no_progress)
     if args.json:
-        print(json.dumps(stats))
+        print(_dumps(stats))
     else:
         b = stats["bet"]
         print(f"wrote {output}: {stats['runs']} runs; σ-ratio (MC rms / formal) "
@@ -197,12 +225,12 @@ def cmd_sweep(args) -> int:
         runs, formulations = args.n or scenario.sweep.runs, scenario.sweep.formulations
     else:
         raise InputError("--param: required (the scenario has no sweep section)")
-    output = args.output or Path("results") / f"{scenario.name}_sweep.h5"
+    output = _output(args.output or Path("results") / f"{scenario.name}_sweep.h5", args.scenario)
     kwargs = {"formulations": formulations} if formulations else {}
     result = sweep(scenario, key, values, output, runs=runs, workers=args.workers,
                    scheduler=args.scheduler, force=args.force, progress=not args.no_progress, **kwargs)
     if args.json:
-        print(json.dumps(result))
+        print(_dumps(result))
     else:
         forms = result["formulations"]
         print(f"wrote {output}: {key} over {len(values)} values × {len(forms)} formulations × {runs} run(s)")
@@ -214,7 +242,6 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_regress(args) -> int:
-    import json
     from sim.regress import CASES, regress, side_by_side
     result = regress(args.names or None, update=args.update)
     if args.update:
@@ -223,7 +250,7 @@ def cmd_regress(args) -> int:
         return 0
     changed = {n: bad for n, bad in result.items() if bad}
     if args.json:
-        print(json.dumps({n: [{"metric": k, "reference": a, "now": b, "rtol": t} for k, a, b, t in bad]
+        print(_dumps({n: [{"metric": k, "reference": a, "now": b, "rtol": t} for k, a, b, t in bad]
                           for n, bad in result.items()}))
     else:
         for name, bad in result.items():
@@ -233,12 +260,15 @@ def cmd_regress(args) -> int:
 
 def cmd_report(args) -> int:
     from sim.report import make_report
+    if args.outdir is not None:
+        _output(args.outdir, args.results, flag="-o", directory=True)
     print(make_report(args.results, args.outdir))
     return 0
 
 
 def cmd_figures(args) -> int:
     from sim.report import make_figures
+    _output(args.outdir, args.results, flag="-o", directory=True)
     for path in make_figures(args.results, args.outdir):
         print(path)
     return 0
@@ -342,26 +372,63 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _terminate(signum, frame):
+    """SIGINT and SIGTERM: note it (an output being written is then never renamed into
+    place, even if the KeyboardInterrupt is swallowed, e.g. inside a ``__del__``) and raise."""
+    from estimator import h5store
+    h5store.interrupted = True
     raise KeyboardInterrupt
+
+
+def _warning_line(prefix: str, lines: list[str]):
+    """A ``warnings.showwarning`` that collects one line, ``bet: warning: [FILE: ]message``
+    (no source line): rejected samples, failed units and the like are reported, not fatal.
+    ``main`` prints them when the command succeeds (on an error only the error line)."""
+    def show(message, category, filename, lineno, file=None, line=None):
+        text = " ".join(str(message).split())
+        lines.append(f"bet: warning: {prefix}{text}")
+    return show
 
 
 def main(argv: list[str] | None = None) -> int:
     import signal
+    import warnings
+    from estimator import h5store
     args = build_parser().parse_args(argv)
-    if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
-        signal.signal(signal.SIGTERM, _terminate)     # SIGTERM cleans up like Ctrl-C
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):      # SIGTERM cleans up like Ctrl-C
+        current = signal.getsignal(sig)
+        if current in (signal.SIG_DFL, signal.default_int_handler):
+            with contextlib.suppress(ValueError):    # not in the main thread: leave it
+                signal.signal(sig, _terminate)
+                previous[sig] = current
+    source = getattr(args, "sensors", None) or getattr(args, "file", None)
+    h5store.interrupted = False
     try:
-        return args.func(args)
+        lines: list[str] = []
+        with warnings.catch_warnings():
+            warnings.showwarning = _warning_line(f"{source}: " if source is not None else "", lines)
+            code = args.func(args)
+        if h5store.interrupted:
+            raise KeyboardInterrupt
+        for line in lines:
+            print(line, file=sys.stderr)
+        return code
     except InputError as exc:
         message = str(exc)
         source = getattr(args, "scenario", None)
-        if source is not None and not message.startswith(str(source)):
+        named = [str(getattr(args, a)) for a in ("scenario", "truth", "sensors", "file", "tracking",
+                                                  "results", "output", "outdir") if getattr(args, a, None)]
+        if source is not None and not any(message.startswith(n) for n in named):
             message = f"{source}: {message}"
-        print(f"bet: error: {message}", file=sys.stderr)
+        print(f"bet: error: {' '.join(message.split())}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("bet: interrupted", file=sys.stderr)
         return 130
+    finally:
+        h5store.interrupted = False
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":

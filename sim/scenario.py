@@ -7,6 +7,7 @@ naming the file and the field.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import yaml
@@ -41,6 +42,19 @@ class Scenario(StrictModel):
         False, description="bet run: preprocess again with the solved gyro bias, accelerometer bias "
                            "and scale factor as eqs. 4–5 corrections; score it as strapdown_corrected")
 
+    @field_validator("epoch_utc", mode="before")
+    @classmethod
+    def _epoch_from_datetime(cls, value):
+        """An unquoted ISO time in YAML is a datetime (or a date): take it as that UTC time."""
+        import datetime as dt
+        if isinstance(value, dt.datetime):
+            if value.tzinfo is not None:
+                value = value.astimezone(dt.timezone.utc).replace(tzinfo=None)
+            return value.isoformat()
+        if isinstance(value, dt.date):
+            return f"{value.isoformat()}T00:00:00"
+        return value
+
     @field_validator("epoch_utc")
     @classmethod
     def _epoch_parses(cls, value: str) -> str:
@@ -60,22 +74,41 @@ def apply_override(data: dict, assignment: str) -> None:
     if "=" not in assignment:
         raise InputError(f"--set {assignment!r}: expected dotted.key=value")
     key, text = assignment.split("=", 1)
-    parts = key.strip().split(".")
+    key = key.strip()
+    parts = re.sub(r"\[(\d+)\]", r".\1", key).split(".")   # stations[1] == stations.1
+    if not all(parts):
+        raise InputError(f"--set {key}: expected dotted.key=value")
+    try:
+        value = yaml.safe_load(text) if text.strip() else None
+    except yaml.YAMLError:
+        raise InputError(f"--set {key}: the value {text!r} is not valid YAML") from None
     node = data
-    for i, part in enumerate(parts[:-1]):
-        child = node.get(part) if isinstance(node, dict) else None
-        if child is None:
-            child = node[part] = {}
-        if not isinstance(child, dict):
-            raise InputError(f"--set {key}: {'.'.join(parts[:i + 1])} is not a section")
-        node = child
-    node[parts[-1]] = yaml.safe_load(text) if text.strip() else None
+    for i, part in enumerate(parts):
+        last = i == len(parts) - 1
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise InputError(f"--set {key}: {'.'.join(parts[:i])} has {len(node)} entries; "
+                                 f"{part!r} is not an index into it")
+            part = int(part)
+            child = node[part]
+        elif isinstance(node, dict):
+            child = node.get(part)
+        else:
+            raise InputError(f"--set {key}: {'.'.join(parts[:i])} is not a section")
+        if last:
+            node[part] = value
+        else:
+            if child is None:
+                child = node[part] = {}
+            if not isinstance(child, (dict, list)):
+                raise InputError(f"--set {key}: {'.'.join(parts[:i + 1])} is not a section")
+            node = child
 
 
 def _format_error(path, exc: ValidationError) -> str:
     err = exc.errors()[0]
     loc = ".".join(str(p) for p in err["loc"]) or "(top level)"
-    msg = err["msg"]
+    msg = err["msg"].removeprefix("Value error, ")
     if err["type"] == "extra_forbidden":
         msg = "unknown field"
     more = f" (+{exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
@@ -84,9 +117,15 @@ def _format_error(path, exc: ValidationError) -> str:
 
 def _read_mapping(path: Path) -> dict:
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise InputError(f"{path}: no such scenario file") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a folder, not a scenario file") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not a UTF-8 text file (byte {exc.start}); a scenario is YAML text") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror or exc.__class__.__name__})") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" line {mark.line + 1}" if mark else ""

@@ -54,6 +54,17 @@ from sim.guidance import AlphaSchedule, BankProfile, Guidance
 from sim.schema import StrictModel
 
 FT_M = 0.3048
+G0 = 9.80665
+GROUND_CONTACT_M = 5.0
+"""The vehicle is on the ground when its CG is at or below this height above the WGS-84
+ellipsoid (JSBSim's terrain): the gear contacts sit 4 m below the CG (orbiter.xml), so
+JSBSim's ground reaction holds the CG near 4 m after a touchdown or an impact."""
+LOAD_FACTOR_LIMIT_G = 10.0
+"""Structural limit: a sensed acceleration |f| above this many g (the orbiter's design
+limit is about 3 g; an entry of this vehicle stays below 2 g) is a crash, not a flight."""
+MAX_TRUTH_STEPS = 5_000_000
+"""Upfront guard: (end.max_time_s − entry_interface.time_s) / step_s above this is refused
+before flying (the raw state alone would need 17 doubles per step, ≈ 0.7 GB here)."""
 PSF_PA = 47.88025898033584
 AIRCRAFT_DIR = Path(__file__).resolve().parent / "aircraft"
 VEHICLE = "orbiter"
@@ -131,7 +142,21 @@ class TruthSettings(StrictModel):
             raise ValueError("end.max_time_s must come after entry_interface.time_s")
         if self.end.time_s is not None and not t0 < self.end.time_s <= self.end.max_time_s:
             raise ValueError("end.time_s must lie after entry_interface.time_s and within end.max_time_s")
+        check_steps(self)
         return self
+
+
+def truth_steps(settings: "TruthSettings") -> int:
+    """The number of JSBSim steps up to ``end.max_time_s`` (the most a flight can take)."""
+    return math.ceil((settings.end.max_time_s - settings.entry_interface.time_s) / settings.step_s)
+
+
+def check_steps(settings: "TruthSettings") -> None:
+    """Refuse more than :data:`MAX_TRUTH_STEPS` steps (ValueError naming the fields and the limit)."""
+    n = truth_steps(settings)
+    if n > MAX_TRUTH_STEPS:
+        raise ValueError(f"(end.max_time_s − entry_interface.time_s) / step_s = {n:,} truth steps "
+                         f"exceeds the limit of {MAX_TRUTH_STEPS:,}; raise step_s or lower end.max_time_s")
 
 
 _TRUTH_UNITS = {
@@ -184,8 +209,25 @@ class Truth:
 
     @classmethod
     def from_h5(cls, parent: h5py.Group) -> "Truth":
+        """Read ``/truth``; :class:`InputError` naming the file, dataset and sample if a dataset
+        is missing, not numeric, of another length than ``t``, not finite, or ``t`` not increasing."""
         g = read_group(parent, "truth")
-        return cls(**{f.name: read_array(g, f.name) for f in fields(cls)})
+        data = {f.name: read_array(g, f.name) for f in fields(cls)}
+        fname = parent.file.filename
+        n = len(data["t"]) if data["t"].ndim == 1 else -1
+        if n < 2:
+            raise InputError(f"{fname}: /truth/t has shape {data['t'].shape}, expected (N,) with N ≥ 2")
+        for name, arr in data.items():
+            if arr.ndim == 0 or len(arr) != n:
+                raise InputError(f"{fname}: /truth/{name} has shape {arr.shape}, expected {n} samples like /truth/t")
+            bad = ~np.isfinite(arr.reshape(n, -1)).all(axis=1)
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                raise InputError(f"{fname}: /truth/{name} is not finite at sample {i}")
+        if np.any(np.diff(data["t"]) <= 0.0):
+            i = int(np.flatnonzero(np.diff(data["t"]) <= 0.0)[0]) + 1
+            raise InputError(f"{fname}: /truth/t does not increase at sample {i}")
+        return cls(**data)
 
 
 # --------------------------------------------------------------------------- the flight
@@ -331,12 +373,20 @@ def _end_index(settings: TruthSettings, t, alt, mach) -> int | None:
 def fly(scenario) -> Truth:
     """Fly the scenario's entry in JSBSim; return the :class:`Truth` at every JSBSim step.
 
-    Raises :class:`InputError` (naming ``truth.end``) if the end condition is not met by
-    ``truth.end.max_time_s`` or the vehicle reaches the ground first.
+    Raises :class:`InputError` (naming ``truth.end``, with the time and place) if the end
+    condition is not met by ``truth.end.max_time_s``, or the vehicle reaches the ground
+    (CG at or below :data:`GROUND_CONTACT_M` above the ellipsoid) or senses more than
+    :data:`LOAD_FACTOR_LIMIT_G` first (checked once per guidance cycle, the load over every
+    step of the cycle); and before flying if the flight could take more than
+    :data:`MAX_TRUTH_STEPS` steps.
     """
     s: TruthSettings = scenario.truth
     ei = s.entry_interface
     dt = s.step_s
+    try:
+        check_steps(s)          # also in the schema; again here for settings built by model_copy
+    except ValueError as exc:
+        raise InputError(f"truth: {exc}") from None
     frames = EarthFrames(scenario.epoch_utc, scenario.dut1_s)
     guidance = Guidance(s.alpha_schedule, s.bank)
 
@@ -379,6 +429,9 @@ def fly(scenario) -> Truth:
     n_max = math.ceil((s.end.max_time_s - t0) / dt)
     end = s.end
     alt_end_ft = None if end.altitude_m is None else end.altitude_m / FT_M
+    ground_ft = GROUND_CONTACT_M / FT_M
+    force_limit_sq = (LOAD_FACTOR_LIMIT_G * G0 * mass_slugs / FT_M) ** 2     # lbf², |F| = m|f|
+    width = len(STATE_PROPERTIES)
     k = 0
     reached = False
     while k < n_max:
@@ -396,9 +449,17 @@ def fly(scenario) -> Truth:
                 or (end.time_s is not None and t >= end.time_s - 1e-9)):
             reached = True
             break
-        if alt_ft < 0.0:
-            raise InputError(f"truth.end: the vehicle reached the ground at t = {t:.1f} s "
-                             f"before the end condition (Mach {mach:.2f})")
+        last = raw[-cycle * width:]                  # a copy: raw keeps growing
+        peak = max(last[i] ** 2 + last[i + 1] ** 2 + last[i + 2] ** 2 for i in range(9, len(last), width))
+        if alt_ft <= ground_ft or peak > force_limit_sq:
+            where = (f"lat {fdm['position/lat-geod-deg']:.4f}°, lon {fdm['position/long-gc-deg']:.4f}°, "
+                     f"altitude {alt_ft * FT_M:.1f} m, Mach {mach:.2f}")
+            load = math.sqrt(peak) * FT_M / mass_slugs / G0
+            if alt_ft <= ground_ft:
+                what = f"the vehicle reached the ground (altitude ≤ {GROUND_CONTACT_M:g} m)"
+            else:
+                what = f"sensed acceleration {load:.1f} g exceeds the structural limit {LOAD_FACTOR_LIMIT_G:g} g"
+            raise InputError(f"truth.end: {what} at t = {t:.1f} s ({where}) before the end condition")
         set_alpha(guidance.alpha(mach))
         set_bank(guidance.bank(t))
     if not reached:

@@ -17,7 +17,7 @@ from scipy.integrate import simpson
 from scipy.spatial.transform import Rotation, RotationSpline
 
 from estimator.errors import InputError
-from estimator.preprocess import (Corrections, PlatformFit, PreprocessOptions, PreprocessWarning,
+from estimator.preprocess import (Corrections, PreprocessOptions, PreprocessWarning,
                                   preprocess, screen_platform)
 from estimator.records import PlatformData
 from synthetic_imu import Motion, make_platform

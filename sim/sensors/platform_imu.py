@@ -100,7 +100,7 @@ PerUnit = Vec3 | list[Vec3]
 class _Section(StrictModel):
     """A scenario section whose numbers must be finite."""
 
-    model_config = ConfigDict(**StrictModel.model_config, allow_inf_nan=False)
+    model_config = ConfigDict(**StrictModel.model_config)          # allow_inf_nan=False (StrictModel)
 
 
 class FixedErrors(_Section):
