@@ -305,19 +305,33 @@ def test_a_dead_unit_is_left_out_when_others_are_healthy(sensors, tmp_path, caps
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_interrupt_while_writing_leaves_nothing_and_exits_130(sig, tmp_path):
-    out = tmp_path / "out.h5"
+    """The signal is sent as soon as the temporary file exists. If the write still finished
+    first (a race on a fast disk), the output must be complete and nothing else left: then
+    try again; one attempt must land inside the write and end 130 with nothing written."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "truth", str(STS1_NOMINAL), "-o", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
-    deadline = time.monotonic() + 120
-    while not glob.glob(f"{out}.*.tmp") and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.002)
-    assert glob.glob(f"{out}.*.tmp"), "the temporary file was never seen"
-    proc.send_signal(sig)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
-    assert err.strip() == "bet: interrupted"
-    assert list(tmp_path.iterdir()) == []
+    outcomes = []
+    for attempt in range(5):
+        folder = tmp_path / f"try{attempt}"
+        folder.mkdir()
+        out = folder / "out.h5"
+        proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "truth", str(STS1_NOMINAL), "-o", str(out)],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+        deadline = time.monotonic() + 120
+        while not glob.glob(f"{out}.*.tmp") and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.001)
+        assert glob.glob(f"{out}.*.tmp") or proc.poll() == 0, "the temporary file was never seen"
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+        outcomes.append(proc.returncode)
+        if proc.returncode == 130:
+            assert err.strip() == "bet: interrupted"
+            assert list(folder.iterdir()) == []
+            break
+        assert proc.returncode == 0, err                    # finished before the signal
+        assert [p.name for p in folder.iterdir()] == ["out.h5"]
+        with h5py.File(out, "r") as f:
+            assert "truth/t" in f
+    assert outcomes[-1] == 130, f"never interrupted inside the write: {outcomes}"
 
 
 def test_a_temporary_file_of_a_killed_process_is_removed(sensors, tmp_path, capsys):
