@@ -30,11 +30,13 @@ them and selects or blends.
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, field
 from typing import Literal, Sequence
 
 import numpy as np
+from numba import njit
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation, RotationSpline
@@ -184,6 +186,31 @@ def _right_jacobian_apply(theta: np.ndarray, theta_dot: np.ndarray, coeffs=None)
     return out
 
 
+@njit(cache=True)
+def _spline_attitude(t, knots, q_knots, c0, c1, c2, c3):
+    """q_k ⊗ exp(θ(t)), θ = ((c0·h + c1)·h + c2)·h + c3 on the knot interval k of t."""
+    n = len(t)
+    out = np.empty((n, 4))
+    last = len(knots) - 2
+    for i in range(n):
+        k = np.searchsorted(knots, t[i], side="right") - 1
+        k = min(max(k, 0), last)
+        h = t[i] - knots[k]
+        x = ((c0[k, 0] * h + c1[k, 0]) * h + c2[k, 0]) * h + c3[k, 0]
+        y = ((c0[k, 1] * h + c1[k, 1]) * h + c2[k, 1]) * h + c3[k, 1]
+        z = ((c0[k, 2] * h + c1[k, 2]) * h + c2[k, 2]) * h + c3[k, 2]
+        a = math.sqrt(x * x + y * y + z * z)
+        c = math.cos(0.5 * a)
+        f = math.sin(0.5 * a) / a if a > 1e-12 else 0.5 - a * a / 48.0
+        x, y, z = f * x, f * y, f * z
+        w0, x0, y0, z0 = q_knots[k, 0], q_knots[k, 1], q_knots[k, 2], q_knots[k, 3]
+        out[i, 0] = w0 * c - x0 * x - y0 * y - z0 * z
+        out[i, 1] = w0 * x + c * x0 + y0 * z - z0 * y
+        out[i, 2] = w0 * y + c * y0 + z0 * x - x0 * z
+        out[i, 3] = w0 * z + c * z0 + x0 * y - y0 * x
+    return out
+
+
 class PlatformFit:
     """Spline fit of one unit's screened samples; :meth:`evaluate` gives strapdown data."""
 
@@ -273,24 +300,16 @@ class PlatformFit:
     def attitude_quat(self, t) -> np.ndarray:
         """C_P_b at t as scalar-first quaternions (N, 4): on the rotation path's fast route
         q_k ⊗ exp(θ(t)) from the spline's own rotation-vector cubics (RotationSpline's
-        R(t) = R_k·exp(θ)), vectorized; else :meth:`attitude_at`."""
+        R(t) = R_k·exp(θ)), compiled; else :meth:`attitude_at`."""
         t = np.asarray(t, float)
         if self.options.attitude_path != "rotation" or not self._fast:
             return self.attitude_at(t).as_quat(scalar_first=True)
         s = self.attitude
-        idx = np.clip(np.searchsorted(s.times, t, side="right") - 1, 0, len(s.times) - 2)
-        h = (t - s.times[idx])[:, None]
-        c0, c1, c2, c3 = (np.take(c, idx, axis=0) for c in self._coefficients()[:4])
-        theta = ((c0 * h + c1) * h + c2) * h + c3
-        a = np.linalg.norm(theta, axis=1)
-        half = 0.5 * a
-        k = np.where(a > 1e-12, np.sin(half) / np.where(a > 1e-12, a, 1.0), 0.5 - a * a / 48.0)
-        e = np.column_stack([np.cos(half), k[:, None] * theta])
-        q = s.rotations.as_quat(scalar_first=True)[idx]
-        w0, v0 = q[:, :1], q[:, 1:]
-        w1, v1 = e[:, :1], e[:, 1:]
-        return np.column_stack([w0 * w1 - np.sum(v0 * v1, axis=1, keepdims=True),
-                                w0 * v1 + w1 * v0 + np.cross(v0, v1)])
+        if getattr(self, "_knot_quats", None) is None:
+            self._knot_quats = np.ascontiguousarray(s.rotations.as_quat(scalar_first=True))
+        c0, c1, c2, c3 = self._coefficients()[:4]
+        return _spline_attitude(np.ascontiguousarray(t), np.ascontiguousarray(s.times, dtype=float),
+                                self._knot_quats, c0, c1, c2, c3)
 
     def _rotation_rates(self, t):
         """(ω_b/P in body axes, f_P, function mapping platform vectors to body) at t.
