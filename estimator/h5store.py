@@ -132,6 +132,11 @@ def _remove_stale(path: Path) -> None:
 interrupted = False
 """Set by the command line's SIGINT/SIGTERM handler: a file being written is then never
 renamed into place, even if the interrupt was swallowed somewhere (a ``__del__``)."""
+writing = 0
+"""How many :func:`atomic_h5` writes are open. While one is, the command line's handler
+only sets :data:`interrupted` (an exception raised inside h5py's own code can come out as
+an unrelated TypeError); the write then ends by removing its temporary file and raising
+KeyboardInterrupt itself."""
 
 
 @contextlib.contextmanager
@@ -151,6 +156,8 @@ def atomic_h5(path: str | os.PathLike, mode: str = "w"):
         h5mode = "a"
     else:
         h5mode = "w"
+    global writing
+    writing += 1
     try:
         with h5py.File(tmp, h5mode) as f:
             yield f
@@ -160,6 +167,10 @@ def atomic_h5(path: str | os.PathLike, mode: str = "w"):
     except BaseException:
         _unlink_uninterrupted(tmp)
         raise
+    finally:
+        writing -= 1
+    if interrupted:                    # arrived during the rename: the file is complete
+        raise KeyboardInterrupt
 
 
 def _unlink_uninterrupted(tmp: Path) -> None:

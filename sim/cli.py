@@ -373,9 +373,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _terminate(signum, frame):
     """SIGINT and SIGTERM: note it (an output being written is then never renamed into
-    place, even if the KeyboardInterrupt is swallowed, e.g. inside a ``__del__``) and raise."""
+    place) and raise KeyboardInterrupt — at once, or, while an HDF5 file is being written,
+    when that write ends (raised inside h5py's code it could surface as another error)."""
     from estimator import h5store
     h5store.interrupted = True
+    if h5store.writing:
+        return
     raise KeyboardInterrupt
 
 

@@ -314,8 +314,10 @@ def test_interrupt_while_writing_leaves_nothing_and_exits_130(sig, tmp_path):
         folder = tmp_path / f"try{attempt}"
         folder.mkdir()
         out = folder / "out.h5"
+        # a background job of a non-interactive shell inherits SIGINT ignored: restore it
         proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "truth", str(STS1_NOMINAL), "-o", str(out)],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         deadline = time.monotonic() + 120
         while not glob.glob(f"{out}.*.tmp") and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.001)
@@ -325,7 +327,11 @@ def test_interrupt_while_writing_leaves_nothing_and_exits_130(sig, tmp_path):
         outcomes.append(proc.returncode)
         if proc.returncode == 130:
             assert err.strip() == "bet: interrupted"
-            assert list(folder.iterdir()) == []
+            left = [p.name for p in folder.iterdir()]
+            assert left == [] or left == ["out.h5"]         # nothing, or complete (signal after the rename)
+            if left:
+                with h5py.File(out, "r") as f:
+                    assert "truth/t" in f
             break
         assert proc.returncode == 0, err                    # finished before the signal
         assert [p.name for p in folder.iterdir()] == ["out.h5"]
