@@ -57,7 +57,7 @@ class SelectionReport:
         return f"{self.mode} (preferred imu {self.preferred}); excluded: {failed or 'none'}; {spans}"
 
 
-def _windowed_mean(x: np.ndarray, ok: np.ndarray, width: int) -> np.ndarray:
+def windowed_mean(x: np.ndarray, ok: np.ndarray, width: int) -> np.ndarray:
     """Centred moving mean of x (N, 3) over the samples where ok; NaN if < half are ok."""
     xz = np.where(ok[:, None], x, 0.0)
     num = uniform_filter1d(xz, width, axis=0, mode="constant")
@@ -75,8 +75,8 @@ def pair_disagreement(t, a: UnitSeries, b: UnitSeries, window_s: float, accel_li
     width = max(3, int(round(window_s / dt)) | 1)
     guard = maximum_filter1d((a.in_gap | b.in_gap).astype(np.uint8), width, mode="nearest").astype(bool)
     ok = a.available & b.available & ~guard
-    df = _windowed_mean(a.f_body - b.f_body, ok, width)
-    dw = _windowed_mean(a.w_body - b.w_body, ok, width)
+    df = windowed_mean(a.f_body - b.f_body, ok, width)
+    dw = windowed_mean(a.w_body - b.w_body, ok, width)
     return np.maximum(np.linalg.norm(df, axis=1) / accel_limit, np.linalg.norm(dw, axis=1) / rate_limit)
 
 

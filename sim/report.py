@@ -727,17 +727,6 @@ def _command_for(kind: str, attrs: dict, results: Path, sweep_result: dict | Non
 
 # --- single run: the tri-redundant IMU comparison -------------------------------------
 
-def _moving_mean(x: np.ndarray, ok: np.ndarray, width: int) -> np.ndarray:
-    from scipy.ndimage import uniform_filter1d
-    xz = np.where(ok[:, None], x, 0.0)
-    num = uniform_filter1d(xz, width, axis=0, mode="constant")
-    den = uniform_filter1d(ok.astype(float), width, mode="constant")
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = num / den[:, None]
-    out[den < 0.5] = np.nan
-    return out
-
-
 def redundancy_data(results: str | Path) -> dict | None:
     """Each unit of ``results`` preprocessed alone (``selection="fixed"``, the file's other
     preprocess options) on the ``/strapdown`` grid (NaN outside a unit's span), the
@@ -804,6 +793,8 @@ def redundancy_figure(data: dict, epoch_utc: str | None = None):
     excluded), with the selection's thresholds dashed; log y. An excluded unit's pairs are
     shaded red from its exclusion time; a bottom strip shows which unit fed /strapdown."""
     from itertools import combinations
+
+    from estimator.redundancy import windowed_mean
     t, units, opts = data["t"], data["units"], data["options"]
     excluded = data["excluded"]
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
@@ -821,7 +812,7 @@ def redundancy_figure(data: dict, epoch_utc: str | None = None):
             d = (ua[name] - ub[name]) * scale
             ok = ua["available"] & ub["available"] & ~ua["in_gap"] & ~ub["in_gap"]
             mag = np.linalg.norm(d, axis=1)
-            mean = np.linalg.norm(_moving_mean(np.nan_to_num(d), ok, width), axis=1)
+            mean = np.linalg.norm(windowed_mean(np.nan_to_num(d), ok, width), axis=1)
             colour = PAIR_COLOURS[c % len(PAIR_COLOURS)]
             rms = float(np.sqrt(np.nanmean(mag[ok] ** 2))) if ok.any() else float("nan")
             mark = [f"imu {u} excluded from {excluded[u]:.0f} s" for u in (a, b) if u in excluded]
