@@ -25,16 +25,13 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from bench_preprocess import best  # noqa: E402
+from bench_preprocess import CASES, measure  # noqa: E402
 from bench_truth import bare_run  # noqa: E402
-from scipy.interpolate import CubicSpline  # noqa: E402
 
-from estimator.preprocess import PreprocessOptions, output_grid, preprocess  # noqa: E402
 from sim.montecarlo import montecarlo, run_scenario  # noqa: E402
 from sim.runner import execute  # noqa: E402
 from sim.scenario import load_scenario  # noqa: E402
@@ -68,24 +65,8 @@ def throughput(scenario, runs: int, workers: int, tmp: Path) -> tuple[float, dic
 
 
 def preprocess_vs_floor(truth, scenario, repeat: int):
-    """Rows (label, seconds) as bench_preprocess.py measures them (floor first)."""
-    from sim.sensors.platform_imu import simulate
-    records, _ = simulate(scenario.sensors.platform_imu, truth, None, np.random.SeedSequence(1))
-    rec = records[1]
-    opts = PreprocessOptions(rate_hz=50.0, selection="fixed")
-    t_out = output_grid(rec.t[0], rec.t[-1], opts)
-    y = np.column_stack([rec.v_m50, rec.q_body_platform])
-
-    def floor():
-        cs = CubicSpline(rec.t, y)
-        cs(t_out)
-        cs(t_out, 1)
-
-    preprocess(rec, opts)                                          # warm-up
-    return [("scipy CubicSpline fit+evaluate (floor)", best(floor, repeat)),
-            ("preprocess 1 unit, rotation, interpolate", best(lambda: preprocess(rec, opts), repeat)),
-            ("preprocess 3 units, select", best(lambda: preprocess(records, PreprocessOptions(rate_hz=50.0)),
-                                                repeat))]
+    """Rows (label, seconds) exactly as bench_preprocess.py measures them (floor first)."""
+    return measure(truth, scenario, repeat, cases=CASES[::2])[0]
 
 
 def verdict(ok: bool) -> str:

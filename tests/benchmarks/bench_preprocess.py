@@ -30,15 +30,14 @@ def best(fn, repeat):
     return min(times)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=7)
-    args = ap.parse_args()
-    from sim.scenario import load_scenario
+CASES = ("preprocess 1 unit, rotation, interpolate", "preprocess 1 unit, euler, interpolate",
+         "preprocess 3 units, select", "preprocess 1 unit, adaptive smoothing")
+
+
+def measure(truth, scenario, repeat: int, cases=CASES):
+    """Rows (label, best seconds), the CubicSpline floor first, and the (knots, outputs)
+    counts: the three platform IMUs of ``scenario`` on ``truth`` (Table 1 errors, seed 1)."""
     from sim.sensors.platform_imu import simulate
-    from sim.truth import fly
-    scenario = load_scenario(ROOT / "scenarios" / "sts1_nominal.yaml")
-    truth = fly(scenario)
     records, _ = simulate(scenario.sensors.platform_imu, truth, None, np.random.SeedSequence(1))
     rec = records[1]
     opts = PreprocessOptions(rate_hz=50.0, selection="fixed")
@@ -50,13 +49,27 @@ def main() -> None:
         cs(t_out)
         cs(t_out, 1)
 
-    rows = [("scipy CubicSpline fit+evaluate (floor)", best(floor, args.repeat))]
-    for label, o, recs in [("preprocess 1 unit, rotation, interpolate", opts, rec),
-                           ("preprocess 1 unit, euler, interpolate", opts.model_copy(update={"attitude_path": "euler"}), rec),
-                           ("preprocess 3 units, select", PreprocessOptions(rate_hz=50.0), records),
-                           ("preprocess 1 unit, adaptive smoothing", opts.model_copy(update={"smoothing": "adaptive"}), rec)]:
-        rows.append((label, best(lambda: preprocess(recs, o), max(1, args.repeat if "adaptive" not in label else 2))))
-    print(f"{len(rec.t)} downlist samples → {len(t_out)} output samples at 50 Hz")
+    setups = {CASES[0]: (opts, rec),
+              CASES[1]: (opts.model_copy(update={"attitude_path": "euler"}), rec),
+              CASES[2]: (PreprocessOptions(rate_hz=50.0), records),
+              CASES[3]: (opts.model_copy(update={"smoothing": "adaptive"}), rec)}
+    preprocess(rec, opts)                                          # warm-up (numba, caches)
+    rows = [("scipy CubicSpline fit+evaluate (floor)", best(floor, repeat))]
+    for label in cases:
+        o, recs = setups[label]
+        rows.append((label, best(lambda: preprocess(recs, o), max(1, repeat if "adaptive" not in label else 2))))
+    return rows, (len(rec.t), len(t_out))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=7)
+    args = ap.parse_args()
+    from sim.scenario import load_scenario
+    from sim.truth import fly
+    scenario = load_scenario(ROOT / "scenarios" / "sts1_nominal.yaml")
+    rows, (knots, outputs) = measure(fly(scenario), scenario, args.repeat)
+    print(f"{knots} downlist samples → {outputs} output samples at 50 Hz")
     base = rows[0][1]
     for label, sec in rows:
         print(f"  {label:44s} {sec * 1e3:8.1f} ms   {sec / base:5.1f}× floor")
