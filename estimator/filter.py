@@ -323,31 +323,25 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     converged = False
     Qs = _process_noise(t[epoch_index], layout, options)      # the same every iteration
     R_P_b = Rotation.from_quat(strapdown.q_platform_body[first], scalar_first=True)
+    if unit_index is None:
+        unit_index = np.zeros(len(t), np.int64)        # U = 1: the same arithmetic as no index
     nominal = None
     for iteration in range(1, options.max_iterations + 1):
         C_mp = (R0 * R_x0_P).as_matrix()
-        if unit_index is None:
+        if nominal is None and U > 1:                  # the attitude where later units take over
             nominal = integrate(t, inputs.w_x, inputs.f_x, r0, v0, R0.as_quat(scalar_first=True), frames,
-                                C_m50_platform=C_mp, terms=ErrorTerms.from_vector(terms[0]),
                                 gravity_degree=options.gravity_degree)
-            Phi_nn, Phi_ne = transition(nominal, C_mp, epoch_index, frames,
-                                        max_step_s=options.transition_step_s,
-                                        gravity_degree=options.gravity_degree)
-        else:
-            # each later unit's platform in M50: the body attitude where it takes over times
-            # its resolver attitude there (from the previous nominal; the terms are small,
-            # so an arcminute here is immaterial)
-            C_mps = np.stack([C_mp] + [
-                (Rotation.from_quat((nominal if nominal is not None else integrate(
-                    t, inputs.w_x, inputs.f_x, r0, v0, R0.as_quat(scalar_first=True), frames,
-                    gravity_degree=options.gravity_degree)).q[j_u], scalar_first=True)
-                 * R_P_b[u].inv()).as_matrix() for u, j_u in enumerate(first) if u > 0])
-            nominal = integrate(t, inputs.w_x, inputs.f_x, r0, v0, R0.as_quat(scalar_first=True), frames,
-                                C_m50_platform=C_mps, terms=[ErrorTerms.from_vector(x) for x in terms],
-                                gravity_degree=options.gravity_degree, unit_index=unit_index)
-            Phi_nn, Phi_ne = transition(nominal, C_mps, epoch_index, frames,
-                                        max_step_s=options.transition_step_s,
-                                        gravity_degree=options.gravity_degree, unit_index=unit_index)
+        # each later unit's platform in M50: the body attitude where it takes over times its
+        # resolver attitude there (from the previous nominal; the terms are small, so an
+        # arcminute here is immaterial)
+        C_mps = np.stack([C_mp] + [(Rotation.from_quat(nominal.q[j_u], scalar_first=True) * R_P_b[u].inv())
+                                   .as_matrix() for u, j_u in enumerate(first) if u > 0])
+        nominal = integrate(t, inputs.w_x, inputs.f_x, r0, v0, R0.as_quat(scalar_first=True), frames,
+                            C_m50_platform=C_mps, terms=[ErrorTerms.from_vector(x) for x in terms],
+                            gravity_degree=options.gravity_degree, unit_index=unit_index)
+        Phi_nn, Phi_ne = transition(nominal, C_mps, epoch_index, frames,
+                                    max_step_s=options.transition_step_s,
+                                    gravity_degree=options.gravity_degree, unit_index=unit_index)
         Fs = _full_transitions(Phi_nn, Phi_ne, layout)
         y_pre, H = _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames,
                                    layout)
@@ -380,7 +374,7 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     residuals = Residuals(t=t_m[rows], station=stations, kind=kinds, value=z, sigma=sigma,
                           innovation=innov, nis=nis, postfit=postfit, accepted=accepted,
                           reason=reason)
-    C_unit = [C_mp] if unit_index is None else list(C_mps)
+    C_unit = list(C_mps)
     return _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, terms, bias,
                    C_unit, strapdown, residuals, iteration, converged, history, dominant)
 
