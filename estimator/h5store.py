@@ -39,6 +39,25 @@ def read_group(parent: h5py.Group, key: str) -> h5py.Group:
     return g
 
 
+def read_attr_vector(group: h5py.Group, name: str, length: int, default: float = 0.0) -> np.ndarray:
+    """Attribute ``name`` of ``group`` as a finite float vector of ``length`` (``default``
+    everywhere if absent); :class:`InputError` naming the file, group and attribute otherwise."""
+    if name not in group.attrs:
+        return np.full(length, float(default))
+    where = f"{group.file.filename}: attribute {name} of {group.name}"
+    try:
+        value = np.asarray(group.attrs[name], dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise InputError(f"{where} is not numeric") from None
+    if value.size == 1 and length > 1:
+        raise InputError(f"{where} has 1 value, expected {length}")
+    if value.size != length:
+        raise InputError(f"{where} has {value.size} values, expected {length}")
+    if not np.isfinite(value).all():
+        raise InputError(f"{where} is not finite")
+    return value
+
+
 def read_array(group: h5py.Group, name: str, shape_tail: tuple[int, ...] | None = None,
                dtype=float) -> np.ndarray:
     """Read dataset ``name``; raise :class:`InputError` naming it if absent or misshapen."""

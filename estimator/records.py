@@ -14,13 +14,20 @@ import h5py
 import numpy as np
 
 from estimator.errors import InputError
-from estimator.h5store import QUATERNION_ORDER, read_array, read_group, write_array
+from estimator.h5store import QUATERNION_ORDER, read_array, read_attr_vector, read_group, write_array
 
 
 def _check_lengths(name: str, t: np.ndarray, **arrays) -> None:
     for key, arr in arrays.items():
         if len(arr) != len(t):
             raise InputError(f"{name}: {key} has {len(arr)} samples but t has {len(t)}")
+
+
+def _check_metadata(name: str, value, length: int) -> np.ndarray:
+    arr = np.asarray(value, dtype=float).reshape(-1)
+    if arr.size != length or not np.isfinite(arr).all():
+        raise InputError(f"{name}: expected {length} finite value(s), got {value!r}")
+    return arr
 
 
 def check_time_series(name: str, record, fields: tuple[str, ...]) -> None:
@@ -49,6 +56,11 @@ class PlatformData:
     platform axes labelled M50 through the nominal matrix). q_body_platform : (N, 4)
     scalar-first, platform → body. valid : (N,) bool, False where the sample was not
     received. C_platform_m50 : (3, 3) nominal M50 → platform matrix (REFSMMAT).
+
+    Metadata a flight file carries (HDF5 attributes of ``/imu/N``; zero when absent):
+    lever_arm_m : (3,) the platform's position in body axes from the CG, m.
+    velocity_latency_s : the velocity sample tagged t was taken at t − velocity_latency_s
+    (the attitude sample at t).
     """
 
     unit: int
@@ -57,10 +69,15 @@ class PlatformData:
     q_body_platform: np.ndarray
     valid: np.ndarray
     C_platform_m50: np.ndarray
+    lever_arm_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    velocity_latency_s: float = 0.0
 
     def __post_init__(self):
         _check_lengths(f"imu {self.unit}", self.t, v_m50=self.v_m50,
                        q_body_platform=self.q_body_platform, valid=self.valid)
+        self.lever_arm_m = _check_metadata(f"imu {self.unit}: lever_arm_m", self.lever_arm_m, 3)
+        self.velocity_latency_s = float(_check_metadata(f"imu {self.unit}: velocity_latency_s",
+                                                        self.velocity_latency_s, 1)[0])
 
     def to_h5(self, parent: h5py.Group) -> h5py.Group:
         g = parent.require_group(f"imu/{self.unit}")
@@ -73,6 +90,8 @@ class PlatformData:
         write_array(g, "valid", self.valid.astype(bool), "1")
         write_array(g, "C_platform_m50", self.C_platform_m50, "1",
                     description="nominal M50-to-platform matrix (REFSMMAT)")
+        g.attrs["lever_arm_m"] = self.lever_arm_m
+        g.attrs["velocity_latency_s"] = self.velocity_latency_s
         return g
 
     @classmethod
@@ -91,7 +110,8 @@ class PlatformData:
         try:
             return cls(unit=unit, t=t, v_m50=read_array(g, "v_m50", (3,)),
                        q_body_platform=read_array(g, "q_body_platform", (4,)), valid=valid,
-                       C_platform_m50=C)
+                       C_platform_m50=C, lever_arm_m=read_attr_vector(g, "lever_arm_m", 3),
+                       velocity_latency_s=float(read_attr_vector(g, "velocity_latency_s", 1)[0]))
         except InputError as exc:
             text = str(exc)
             raise InputError(text if text.startswith(fname) else f"{fname}: {text}") from None
@@ -117,27 +137,32 @@ class PlatformData:
 
 @dataclass
 class AcipData:
-    """Body-mounted strapdown package: body rates (rad/s) and specific force (m/s²)."""
+    """Body-mounted strapdown package: body rates (rad/s) and specific force (m/s²) at its
+    location ``lever_arm_m`` (body axes from the CG, m; HDF5 attribute of ``/acip``, zero
+    when absent). Its time tags are its own clock's."""
 
     t: np.ndarray
     w_body: np.ndarray
     f_body: np.ndarray
+    lever_arm_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def __post_init__(self):
         _check_lengths("acip", self.t, w_body=self.w_body, f_body=self.f_body)
+        self.lever_arm_m = _check_metadata("acip: lever_arm_m", self.lever_arm_m, 3)
 
     def to_h5(self, parent: h5py.Group) -> h5py.Group:
         g = parent.require_group("acip")
         write_array(g, "t", self.t, "s")
         write_array(g, "w_body", self.w_body, "rad/s", frame="body")
         write_array(g, "f_body", self.f_body, "m/s^2", frame="body")
+        g.attrs["lever_arm_m"] = self.lever_arm_m
         return g
 
     @classmethod
     def from_h5(cls, parent: h5py.Group) -> "AcipData":
         g = read_group(parent, "acip")
         return cls(t=read_array(g, "t"), w_body=read_array(g, "w_body", (3,)),
-                   f_body=read_array(g, "f_body", (3,)))
+                   f_body=read_array(g, "f_body", (3,)), lever_arm_m=read_attr_vector(g, "lever_arm_m", 3))
 
 
 MEASUREMENT_UNITS = {"range": "m", "azimuth": "rad", "elevation": "rad", "range_rate": "m/s"}
