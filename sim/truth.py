@@ -40,6 +40,7 @@ import warnings
 from array import array
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import Literal
 
 import erfa
 import h5py
@@ -86,7 +87,10 @@ STATE_PROPERTIES = (
     "attitude/phi-rad", "attitude/theta-rad", "attitude/psi-rad",
 )
 COMMAND_PROPERTIES = ("fcs/alpha-cmd-rad", "fcs/alpha-cmd-initial-rad", "fcs/bank-cmd-rad",
-                      "fcs/bank-rate-limit-rad_sec")
+                      "fcs/bank-rate-limit-rad_sec", "fcs/attitude-control-mode",
+                      "fcs/rcs/roll-accel-rad_sec2", "fcs/rcs/attitude-deadband-rad",
+                      "fcs/rcs/rate-deadband-rad_sec", "fcs/rcs/min-on-time-sec",
+                      "fcs/gain/bank-k", "fcs/gain/beta-k")
 OTHER_PROPERTIES = ("inertia/mass-slugs", "position/lat-geod-rad", "position/geod-alt-ft", "position/epa-rad",
                     "aero/alpha-rad", "aero/beta-rad", "simulation/sim-time-sec")
 
@@ -120,6 +124,28 @@ class EndCondition(StrictModel):
         return self
 
 
+class RcsSettings(StrictModel):
+    """``truth.rcs``: the jet-like roll law of ``attitude_control: rcs`` (orbiter.xml, channel
+    "roll jets"). Stability-axis roll acceleration ∈ {−a, 0, +a}; a phase-plane switching law
+    toward the raw bank command: desired rate 0 inside the attitude deadband, else along the
+    parabola of deceleration 0.8·a beyond it, capped at ``bank.roll_rate_deg_s``; jets fire
+    when the rate error leaves the rate deadband and stay on until it is removed and for at
+    least the minimum on-time (Shuttle primary jets: 40 ms minimum impulse)."""
+
+    roll_accel_limit_deg_s2: float = Field(1.5, ge=0.5, le=6.0, allow_inf_nan=False,
+                                           description="jet stability-axis roll acceleration a")
+    attitude_deadband_deg: float = Field(0.5, gt=0.0, le=5.0, allow_inf_nan=False,
+                                         description="bank error below which no rate is demanded")
+    rate_deadband_deg_s: float = Field(0.1, gt=0.0, le=1.0, allow_inf_nan=False,
+                                       description="roll-rate error that switches a jet on")
+    min_on_time_s: float = Field(0.04, ge=0.0, le=0.5, allow_inf_nan=False,
+                                 description="shortest jet firing (rounded up to whole steps)")
+
+
+ATTITUDE_CONTROL_MODES = {"shaped": 0.0, "rcs": 1.0}
+"""``truth.attitude_control`` → the value of the vehicle's ``fcs/attitude-control-mode``."""
+
+
 class TruthSettings(StrictModel):
     """The ``truth`` section of a scenario."""
 
@@ -134,6 +160,10 @@ class TruthSettings(StrictModel):
     alpha_schedule: AlphaSchedule
     bank: BankProfile
     end: EndCondition
+    attitude_control: Literal["shaped", "rcs"] = Field(
+        "shaped", description="roll law: shaped (rate-limited, lagged bank command, continuous "
+                              "loop) or rcs (jet-like on/off roll acceleration, truth.rcs)")
+    rcs: RcsSettings = RcsSettings()
 
     @model_validator(mode="after")
     def _check(self):
@@ -269,6 +299,83 @@ def _set_initial_conditions(fdm, ei: EntryInterface, alpha0: float) -> None:
     fdm["ic/h-sl-ft"] = fdm["ic/h-sl-ft"] + ei.altitude_m / FT_M - fdm["ic/geod-alt-ft"]
 
 
+def _set_attitude_control(fdm, s: "TruthSettings") -> None:
+    """The roll law and the jet-law parameters into the FCS (before run_ic)."""
+    fdm["fcs/attitude-control-mode"] = ATTITUDE_CONTROL_MODES[s.attitude_control]
+    fdm["fcs/rcs/roll-accel-rad_sec2"] = math.radians(s.rcs.roll_accel_limit_deg_s2)
+    fdm["fcs/rcs/attitude-deadband-rad"] = math.radians(s.rcs.attitude_deadband_deg)
+    fdm["fcs/rcs/rate-deadband-rad_sec"] = math.radians(s.rcs.rate_deadband_deg_s)
+    # whole steps: a firing of n steps lasts n·dt; the FCS compares its count with this
+    fdm["fcs/rcs/min-on-time-sec"] = (math.ceil(s.rcs.min_on_time_s / s.step_s - 1e-9) - 0.5) * s.step_s
+
+
+TRIM_SPAN_S = 0.5
+"""Half-width of the central difference that gives the flight-path frame's rotation rate."""
+
+
+def _flight_path_frame_rate(fdm) -> tuple[np.ndarray, np.ndarray]:
+    """(C_b_JSB, ω) after ``run_ic``: the inertial angular velocity (JSBSim inertial axes) of the
+    flight-path frame F (x along the Earth-relative velocity u, y horizontal to its right,
+    geodetic vertical), i.e. the body rate that holds α, β and the bank μ constant.
+
+    F is followed along the state's second-order extrapolation r + vτ + ½aτ², u + u̇τ
+    (a = C_JSB_b f_b + g(r), JSBSim's J2 gravitation; u̇ = a − Ω×v) over τ = ±TRIM_SPAN_S,
+    and ω = log(F(τ)F(−τ)ᵀ)/(2τ)."""
+    from estimator.gravity import gravitation_spin_frame
+    get = lambda names: np.array([fdm[n] for n in names]) * FT_M
+    r, v = get(STATE_PROPERTIES[0:3]), get(STATE_PROPERTIES[3:6])
+    f_b = get(STATE_PROPERTIES[9:12]) / fdm["inertia/mass-slugs"]       # lbf/slug·m/ft = m/s²
+    with warnings.catch_warnings():      # the binding returns a numpy.matrix
+        warnings.simplefilter("ignore", PendingDeprecationWarning)
+        Tec2b = np.asarray(fdm.get_propagate().get_Tec2b(), dtype=float)
+    C_b_jsb = Tec2b @ Rotation.from_rotvec([0, 0, -fdm["position/epa-rad"]]).as_matrix()
+    omega = np.array([0.0, 0.0, OMEGA_EARTH_RAD_S])
+    a = C_b_jsb.T @ f_b + gravitation_spin_frame(r)
+    u, u_dot = v - np.cross(omega, r), a - np.cross(omega, v)
+
+    def frame(tau):
+        r_t, u_t = r + v * tau + 0.5 * a * tau**2, u + u_dot * tau
+        _, lat, _ = erfa.gc2gd(1, r_t)
+        down = _ned_axes(np.array(lat), np.arctan2(r_t[1], r_t[0]))[2]
+        x = u_t / np.linalg.norm(u_t)
+        y = np.cross(down, x)
+        y /= np.linalg.norm(y)
+        return np.column_stack([x, y, np.cross(x, y)])
+
+    h = TRIM_SPAN_S
+    rate = Rotation.from_matrix(frame(h) @ frame(-h).T).as_rotvec() / (2 * h)
+    return C_b_jsb, rate
+
+
+def _trim(fdm, ei: EntryInterface, alpha0: float, attitude_control: str) -> tuple[float, float]:
+    """Start in the control law's equilibrium instead of at rest (issue 10): body rates equal
+    to the flight-path frame's rotation (:func:`_flight_path_frame_rate`), and the small
+    bank and sideslip at which the continuous loops command exactly those rates (the bank
+    loop p_s = K_μ(μ_cmd − μ) in ``shaped``; none in ``rcs``, whose jets stay off; the
+    yaw loop r_s = K_β β in both). Position, velocity and α are the entry interface's.
+    Returns (μ0, β0) in rad. Two passes (the rates in body axes depend on the attitude)."""
+    v, gam, psi = ei.speed_mps, math.radians(ei.flight_path_deg), math.radians(ei.heading_deg)
+    x = np.array([math.cos(gam) * math.cos(psi), math.cos(gam) * math.sin(psi), -math.sin(gam)])
+    y = np.cross([0.0, 0.0, 1.0], x)
+    y /= np.linalg.norm(y)
+    z = np.cross(x, y)
+    k_mu, k_beta = fdm["fcs/gain/bank-k"], fdm["fcs/gain/beta-k"]
+    axis_x = np.array([math.cos(alpha0), 0.0, math.sin(alpha0)])      # stability axes
+    axis_z = np.array([-math.sin(alpha0), 0.0, math.cos(alpha0)])
+    mu0 = beta0 = 0.0
+    for _ in range(2):
+        C_b_jsb, rate = _flight_path_frame_rate(fdm)
+        w_earth = C_b_jsb @ (rate - np.array([0.0, 0.0, OMEGA_EARTH_RAD_S]))    # what ic/pqr take
+        mu0 = -float(w_earth @ axis_x) / k_mu if attitude_control == "shaped" else 0.0
+        beta0 = float(w_earth @ axis_z) / k_beta
+        wind = np.column_stack([x, math.cos(mu0) * y + math.sin(mu0) * z, -math.sin(mu0) * y + math.cos(mu0) * z])
+        psi_b, theta_b, phi_b = (Rotation.from_matrix(wind) * Rotation.from_euler("ZY", [-beta0, alpha0])).as_euler("ZYX")
+        fdm["ic/psi-true-rad"], fdm["ic/theta-rad"], fdm["ic/phi-rad"] = psi_b, theta_b, phi_b
+        fdm["ic/p-rad_sec"], fdm["ic/q-rad_sec"], fdm["ic/r-rad_sec"] = w_earth
+        fdm.run_ic()
+    return mu0, beta0
+
+
 def _ned_axes(lat, lon):
     """North, East, Down unit vectors (…, 3) for geodetic latitude ``lat`` at longitude ``lon``
     (in whichever frame ``lon`` is measured, z being the spin axis)."""
@@ -394,6 +501,7 @@ def fly(scenario) -> Truth:
     pm = fdm.get_property_manager()
     node = pm.get_node
     fdm["fcs/bank-rate-limit-rad_sec"] = guidance.roll_rate_rad_s
+    _set_attitude_control(fdm, s)
     fdm["atmosphere/delta-T"] = 1.8 * s.atmosphere_delta_t_k          # Rankine
     alpha0 = math.radians(ei.alpha_deg) if ei.alpha_deg is not None else None
     # The initial α follows the schedule at the initial Mach (two passes: Mach needs the IC).
@@ -403,6 +511,7 @@ def fly(scenario) -> Truth:
         alpha0 = guidance.alpha(fdm["velocities/mach"])
         _set_initial_conditions(fdm, ei, alpha0)
         fdm.run_ic()
+    _trim(fdm, ei, alpha0, s.attitude_control)
     for name, value in INTEGRATORS.items():
         if fdm[name] != value:
             raise RuntimeError(f"JSBSim reset {name} to {fdm[name]}")

@@ -17,6 +17,13 @@
   The bank command is rate limited to the reversal roll rate fcs/bank-rate-limit-rad_sec
   (default 5 deg/s; the driver sets it from the scenario before run_ic), then both
   commands are shaped by two first-order lags (bank tau 2.5 s, alpha tau 3 s).
+  fcs/attitude-control-mode selects the roll law (the driver sets it before run_ic):
+    0 shaped: the lags above and the continuous bank loop below;
+    1 rcs:    jet-like stability-axis roll (about the body-fixed axis (cos a, 0, sin a)):
+              the roll acceleration is one of {-a, 0, +a}, a = fcs/rcs/roll-accel-rad_sec2,
+              switched by a phase-plane law on the raw bank command (rate and attitude
+              deadbands, minimum on-time; see the "roll jets" channel). Stability-axis yaw
+              and pitch stay continuous.
   Pitch: alpha'' = Kp (alpha_cmd - alpha) - Kd alphadot.
   Lateral: stability-axis roll rate ps = Kmu (mu_cmd - mu), stability-axis yaw rate
   rs = Kbeta beta, body rates p = ps cos(alpha) - rs sin(alpha), r = ps sin(alpha) + rs cos(alpha),
@@ -109,6 +116,14 @@
     <property value="1.5"> fcs/gain/bank-k </property>
     <property value="2.0"> fcs/gain/beta-k </property>
     <property value="6.0"> fcs/gain/rate-k </property>
+    <!-- roll law: 0 shaped, 1 rcs; jet-law parameters (the driver sets them from truth.rcs) -->
+    <property value="0"> fcs/attitude-control-mode </property>
+    <property value="0.02617994"> fcs/rcs/roll-accel-rad_sec2 </property>
+    <property value="0.00872665"> fcs/rcs/attitude-deadband-rad </property>
+    <property value="0.00174533"> fcs/rcs/rate-deadband-rad_sec </property>
+    <property value="0.04"> fcs/rcs/min-on-time-sec </property>
+    <!-- the switching parabola decelerates at this fraction of a (margin for the lag) -->
+    <property value="0.8"> fcs/rcs/decel-fraction </property>
 
     <!-- Command shaping: a real orbiter's roll and pitch accelerations are limited, and
          the flight software ramps its commands. Two first-order lags after the rate
@@ -199,6 +214,137 @@
       </fcs_function>
     </channel>
 
+    <!-- Jet-like roll (mode 1). Phase plane of the stability-axis roll: bank error
+         e = mu_cmd - mu (raw command), rate ps = p cos(alpha) + r sin(alpha) (Earth-relative
+         body rates). Desired rate: 0 inside the attitude deadband, else toward the command
+         along the parabola of a constant deceleration k a beyond the deadband, capped at
+         the reversal rate: w_des = sign(e) min(w_max, sqrt(2 k a (|e| - e_db))).
+         Jets: fire +-a when |w_des - ps| exceeds the rate deadband; once on, stay on until
+         the rate error has been removed (sign change) and for at least the minimum on-time.
+         The jet state and its on-time are read one frame late by the switch (their own
+         previous values): that is the memory of the on/off logic. -->
+    <channel name="roll jets">
+      <summer name="fcs/rcs/bank-error-rad">
+        <input> fcs/bank-cmd-rad </input>
+        <input> -fcs/mu-rad </input>
+      </summer>
+      <fcs_function name="fcs/rcs/roll-rate-stab-rad_sec">
+        <function>
+          <sum>
+            <product>
+              <property> velocities/p-rad_sec </property>
+              <cos> <property> aero/alpha-rad </property> </cos>
+            </product>
+            <product>
+              <property> velocities/r-rad_sec </property>
+              <sin> <property> aero/alpha-rad </property> </sin>
+            </product>
+          </sum>
+        </function>
+      </fcs_function>
+      <fcs_function name="fcs/rcs/rate-desired-rad_sec">
+        <function>
+          <difference>
+            <min>
+              <property> fcs/bank-rate-limit-rad_sec </property>
+              <sqrt>
+                <product>
+                  <value> 2.0 </value>
+                  <property> fcs/rcs/decel-fraction </property>
+                  <property> fcs/rcs/roll-accel-rad_sec2 </property>
+                  <max>
+                    <value> 0.0 </value>
+                    <difference>
+                      <property> fcs/rcs/bank-error-rad </property>
+                      <property> fcs/rcs/attitude-deadband-rad </property>
+                    </difference>
+                  </max>
+                </product>
+              </sqrt>
+            </min>
+            <min>
+              <property> fcs/bank-rate-limit-rad_sec </property>
+              <sqrt>
+                <product>
+                  <value> 2.0 </value>
+                  <property> fcs/rcs/decel-fraction </property>
+                  <property> fcs/rcs/roll-accel-rad_sec2 </property>
+                  <max>
+                    <value> 0.0 </value>
+                    <difference>
+                      <value> 0.0 </value>
+                      <sum>
+                        <property> fcs/rcs/bank-error-rad </property>
+                        <property> fcs/rcs/attitude-deadband-rad </property>
+                      </sum>
+                    </difference>
+                  </max>
+                </product>
+              </sqrt>
+            </min>
+          </difference>
+        </function>
+      </fcs_function>
+      <summer name="fcs/rcs/rate-error-rad_sec">
+        <input> fcs/rcs/rate-desired-rad_sec </input>
+        <input> -fcs/rcs/roll-rate-stab-rad_sec </input>
+      </summer>
+      <fcs_function name="fcs/rcs/rate-deadband-neg-rad_sec">
+        <function>
+          <product>
+            <value> -1.0 </value>
+            <property> fcs/rcs/rate-deadband-rad_sec </property>
+          </product>
+        </function>
+      </fcs_function>
+      <!-- last frame's jet state (the jet switch below runs after this copy) -->
+      <pure_gain name="fcs/rcs/roll-jet-prev">
+        <input> fcs/rcs/roll-jet </input>
+        <gain> 1.0 </gain>
+      </pure_gain>
+      <switch name="fcs/rcs/roll-jet">
+        <default value="0.0"/>
+        <test logic="AND" value="1.0">
+          fcs/rcs/roll-jet-prev == 1.0
+          <test logic="OR">
+            fcs/rcs/rate-error-rad_sec gt 0.0
+            fcs/rcs/on-time-sec lt fcs/rcs/min-on-time-sec
+          </test>
+        </test>
+        <test logic="AND" value="-1.0">
+          fcs/rcs/roll-jet-prev == -1.0
+          <test logic="OR">
+            fcs/rcs/rate-error-rad_sec lt 0.0
+            fcs/rcs/on-time-sec lt fcs/rcs/min-on-time-sec
+          </test>
+        </test>
+        <test value="1.0">
+          fcs/rcs/rate-error-rad_sec gt fcs/rcs/rate-deadband-rad_sec
+        </test>
+        <test value="-1.0">
+          fcs/rcs/rate-error-rad_sec lt fcs/rcs/rate-deadband-neg-rad_sec
+        </test>
+      </switch>
+      <!-- time the jet has fired in its present direction, this frame included -->
+      <summer name="fcs/rcs/on-time-next-sec">
+        <input> fcs/rcs/on-time-sec </input>
+        <input> simulation/dt </input>
+      </summer>
+      <switch name="fcs/rcs/on-time-sec">
+        <default value="simulation/dt"/>
+        <test value="0.0">
+          fcs/rcs/roll-jet == 0.0
+        </test>
+        <test value="fcs/rcs/on-time-next-sec">
+          fcs/rcs/roll-jet == fcs/rcs/roll-jet-prev
+        </test>
+      </switch>
+      <pure_gain name="fcs/rcs/roll-accel-stab-rad_sec2">
+        <input> fcs/rcs/roll-jet </input>
+        <gain> fcs/rcs/roll-accel-rad_sec2 </gain>
+      </pure_gain>
+    </channel>
+
     <channel name="pitch">
       <fcs_function name="fcs/pitch-accel-cmd-rad_sec2">
         <function>
@@ -287,8 +433,8 @@
           </sum>
         </function>
       </fcs_function>
-      <!-- L = Ixx Krate (p_cmd - p) + (Izz - Iyy) q r -->
-      <fcs_function name="fcs/roll-moment-ftlb">
+      <!-- shaped: L = Ixx Krate (p_cmd - p) + (Izz - Iyy) q r -->
+      <fcs_function name="fcs/roll-moment-shaped-ftlb">
         <function>
           <sum>
             <product>
@@ -310,8 +456,8 @@
           </sum>
         </function>
       </fcs_function>
-      <!-- N = Izz Krate (r_cmd - r) + (Iyy - Ixx) p q -->
-      <fcs_function name="fcs/yaw-moment-ftlb">
+      <!-- shaped: N = Izz Krate (r_cmd - r) + (Iyy - Ixx) p q -->
+      <fcs_function name="fcs/yaw-moment-shaped-ftlb">
         <function>
           <sum>
             <product>
@@ -333,6 +479,92 @@
           </sum>
         </function>
       </fcs_function>
+      <!-- rcs: stability-axis roll acceleration from the jets, stability-axis yaw
+           rs' = Krate (Kbeta beta - rs), rs = -p sin(alpha) + r cos(alpha); in body axes
+           p' = ps' cos(alpha) - rs' sin(alpha), r' = ps' sin(alpha) + rs' cos(alpha) -->
+      <fcs_function name="fcs/rcs/yaw-accel-stab-rad_sec2">
+        <function>
+          <product>
+            <property> fcs/gain/rate-k </property>
+            <difference>
+              <property> fcs/yaw-rate-stab-cmd-rad_sec </property>
+              <sum>
+                <product>
+                  <value> -1.0 </value>
+                  <property> velocities/p-rad_sec </property>
+                  <sin> <property> aero/alpha-rad </property> </sin>
+                </product>
+                <product>
+                  <property> velocities/r-rad_sec </property>
+                  <cos> <property> aero/alpha-rad </property> </cos>
+                </product>
+              </sum>
+            </difference>
+          </product>
+        </function>
+      </fcs_function>
+      <fcs_function name="fcs/rcs/roll-moment-ftlb">
+        <function>
+          <sum>
+            <product>
+              <property> inertia/ixx-slugs_ft2 </property>
+              <difference>
+                <product>
+                  <property> fcs/rcs/roll-accel-stab-rad_sec2 </property>
+                  <cos> <property> aero/alpha-rad </property> </cos>
+                </product>
+                <product>
+                  <property> fcs/rcs/yaw-accel-stab-rad_sec2 </property>
+                  <sin> <property> aero/alpha-rad </property> </sin>
+                </product>
+              </difference>
+            </product>
+            <product>
+              <difference>
+                <property> inertia/izz-slugs_ft2 </property>
+                <property> inertia/iyy-slugs_ft2 </property>
+              </difference>
+              <property> velocities/qi-rad_sec </property>
+              <property> velocities/ri-rad_sec </property>
+            </product>
+          </sum>
+        </function>
+      </fcs_function>
+      <fcs_function name="fcs/rcs/yaw-moment-ftlb">
+        <function>
+          <sum>
+            <product>
+              <property> inertia/izz-slugs_ft2 </property>
+              <sum>
+                <product>
+                  <property> fcs/rcs/roll-accel-stab-rad_sec2 </property>
+                  <sin> <property> aero/alpha-rad </property> </sin>
+                </product>
+                <product>
+                  <property> fcs/rcs/yaw-accel-stab-rad_sec2 </property>
+                  <cos> <property> aero/alpha-rad </property> </cos>
+                </product>
+              </sum>
+            </product>
+            <product>
+              <difference>
+                <property> inertia/iyy-slugs_ft2 </property>
+                <property> inertia/ixx-slugs_ft2 </property>
+              </difference>
+              <property> velocities/pi-rad_sec </property>
+              <property> velocities/qi-rad_sec </property>
+            </product>
+          </sum>
+        </function>
+      </fcs_function>
+      <switch name="fcs/roll-moment-ftlb">
+        <default value="fcs/roll-moment-shaped-ftlb"/>
+        <test value="fcs/rcs/roll-moment-ftlb"> fcs/attitude-control-mode == 1 </test>
+      </switch>
+      <switch name="fcs/yaw-moment-ftlb">
+        <default value="fcs/yaw-moment-shaped-ftlb"/>
+        <test value="fcs/rcs/yaw-moment-ftlb"> fcs/attitude-control-mode == 1 </test>
+      </switch>
     </channel>
   </flight_control>
 
