@@ -50,13 +50,16 @@ def strapdown_errors(strapdown: StrapdownData, truth: Truth) -> tuple[np.ndarray
 
 
 def score_strapdown(strapdown: StrapdownData, truth: Truth) -> dict:
-    """The ``strapdown`` block of the run summary: derived data against truth, 3-axis."""
+    """The ``strapdown`` block of the run summary: derived data against truth, 3-axis, with
+    the time tags of the largest errors (``rate_max_t_s``, ``accel_max_t_s``)."""
     dw, df = strapdown_errors(strapdown, truth)
     rate_rms, rate_max = error_stats(dw, DEG)
     accel_rms, accel_max = error_stats(df, 1e-3 * G0_MPS2)
     inside = ~strapdown.in_gap
     out = {"rate_rms_dps": rate_rms, "rate_max_dps": rate_max,
+           "rate_max_t_s": float(strapdown.t[np.argmax(np.linalg.norm(dw, axis=-1))]),
            "accel_rms_mg": accel_rms, "accel_max_mg": accel_max,
+           "accel_max_t_s": float(strapdown.t[np.argmax(np.linalg.norm(df, axis=-1))]),
            "samples": int(len(strapdown.t)), "samples_in_gap": int(np.sum(strapdown.in_gap))}
     if np.any(strapdown.in_gap) and np.any(inside):
         out["rate_rms_outside_gaps_dps"] = error_stats(dw[inside], DEG)[0]
