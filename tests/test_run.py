@@ -41,6 +41,32 @@ def test_json_summary_has_the_contract_keys_and_sane_values(run_json):
     assert s["rate_max_dps"] >= s["rate_rms_dps"] and s["accel_max_mg"] >= s["accel_rms_mg"]
 
 
+def test_json_summary_gives_the_time_of_each_maximum(run_json, run_file):
+    """rate_max_t_s / accel_max_t_s: where the largest 3-axis error sits, checked against the
+    errors recomputed from the file with the truth linearly interpolated (exact for the
+    rates: JSBSim integrates them by rectangular Euler, so they are piecewise linear)."""
+    import numpy as np
+    s = run_json["strapdown"]
+    with h5py.File(run_file, "r") as f:
+        t = f["strapdown/t"][()]
+        w, fb = f["strapdown/w_body"][()], f["strapdown/f_body"][()]
+        tt, tw, tf = f["truth/t"][()], f["truth/w_body"][()], f["truth/f_body"][()]
+    lerp = lambda y: np.stack([np.interp(t, tt, y[:, i]) for i in range(3)], axis=1)
+    ew = np.degrees(np.linalg.norm(w - lerp(tw), axis=1))
+    ef = np.linalg.norm(fb - lerp(tf), axis=1) / 9.80665e-3
+    for key, err in (("rate", ew), ("accel", ef)):
+        at = s[f"{key}_max_t_s"]
+        assert t[0] <= at <= t[-1], key
+        k = int(np.argmin(np.abs(t - at)))
+        assert abs(t[k] - at) < 1e-9, key                      # a strapdown time tag
+        assert err[k] >= 0.98 * err.max(), key
+        assert s[f"{key}_max_{'dps' if key == 'rate' else 'mg'}"] == pytest.approx(err.max(), rel=0.02), key
+    # the trimmed start (issue 10): the rate maximum is no longer the first samples' transient
+    print(f"rate max {s['rate_max_dps']:.4f} °/s at {s['rate_max_t_s']:.2f} s, "
+          f"accel max {s['accel_max_mg']:.3f} mg at {s['accel_max_t_s']:.2f} s")
+    assert s["rate_max_t_s"] > t[0] + 10.0
+
+
 BET_KEYS = ("pos_rms_m", "pos_max_m", "vel_rms_mps", "vel_max_mps", "att_rms_deg", "att_max_deg",
             "tracked_pos_rms_m", "tracked_vel_rms_mps", "tracked_att_rms_deg", "within_3sigma_fraction")
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import math
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -201,3 +203,125 @@ def test_truth_hdf5_round_trip(sts1_truth, tmp_path):
         back = Truth.from_h5(f)
     for fld in dataclasses.fields(Truth):
         assert np.array_equal(getattr(back, fld.name), getattr(truth, fld.name)), fld.name
+
+
+# ------------------------------------------------------------------ issue 10: rcs and trim
+
+@pytest.fixture(scope="module")
+def rcs_truth():
+    """``(scenario, truth)`` for scenarios/sts1_rcs.yaml (jet-like roll), flown once."""
+    from sim.scenario import load_scenario
+    scenario = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "sts1_rcs.yaml")
+    return scenario, fly(scenario)
+
+
+def _stability_roll_accel(truth) -> np.ndarray:
+    """Stability-axis roll acceleration (rad/s²) per step: ω̇_k = (ω_{k+1} − ω_k)/Δt is exact
+    (JSBSim's rectangular-Euler rates), projected on the body-fixed (cos α_k, 0, sin α_k)."""
+    wdot = np.diff(truth.w_body, axis=0) / np.diff(truth.t)[:, None]
+    return wdot[:, 0] * np.cos(truth.alpha[:-1]) + wdot[:, 2] * np.sin(truth.alpha[:-1])
+
+
+def test_rcs_roll_acceleration_comes_in_jet_steps(rcs_truth):
+    """Roll acceleration ∈ {−a, 0, +a}: on/off steps within one JSBSim step, firings of at
+    least the minimum on-time, never above a (the vehicle has no aerodynamic roll moment;
+    the residual is the continuous yaw loop seen through the FCS's one-frame-late α)."""
+    scenario, truth = rcs_truth
+    rcs, dt = scenario.truth.rcs, scenario.truth.step_s
+    x = _stability_roll_accel(truth) / np.radians(rcs.roll_accel_limit_deg_s2)
+    level = np.round(x)
+    off_level = np.abs(x - level)
+    change = np.flatnonzero(np.diff(level) != 0)
+    pieces = np.split(level, change + 1)
+    firings = np.array([len(p) for p in pieces if p[0] != 0])
+    print(f"roll accel / a: max |x| {np.abs(x).max():.9f}, max distance from {{-1, 0, 1}} {off_level.max():.2e}; "
+          f"{len(firings)} firings, {len(change)} switches, shortest {firings.min()} steps, "
+          f"on {np.mean(level != 0):.3f} of the time")
+    assert set(np.unique(level)) == {-1.0, 0.0, 1.0}
+    assert off_level.max() <= 1e-6                     # measured 3.9e-7
+    assert np.abs(x).max() <= 1.0 + 1e-6
+    jumps = np.abs(np.diff(x)[change])                 # each switch completes within one step
+    assert np.all(np.isin(np.round(jumps), [1.0, 2.0])) and np.abs(jumps - np.round(jumps)).max() <= 2e-6
+    assert firings.min() == math.ceil(rcs.min_on_time_s / dt - 1e-9)
+    assert 400 <= len(firings) <= 1600                 # measured 827: reversals and limit cycle
+    assert 0.02 <= np.mean(level != 0) <= 0.08         # measured 0.039
+
+
+def test_rcs_flies_the_same_entry_and_follows_the_bank(rcs_truth, sts1_truth):
+    scenario, truth = rcs_truth
+    nominal = sts1_truth[1]
+    guidance = Guidance(scenario.truth.alpha_schedule, scenario.truth.bank)
+    rolls = guidance.roll_times()
+    print(f"rcs end t = {truth.t[-1]:.2f} s (shaped {nominal.t[-1]:.2f} s), alt {truth.alt[-1]:.1f} m, "
+          f"Mach {truth.mach[-1]:.3f}")
+    assert truth.alt[-1] <= scenario.truth.end.altitude_m < truth.alt[-2]
+    assert truth.mach[-1] < 1.0
+    assert abs(truth.t[-1] - nominal.t[-1]) <= 16.0    # measured 7.9 s
+    cosd = (np.sin(truth.lat[-1]) * np.sin(nominal.lat[-1])
+            + np.cos(truth.lat[-1]) * np.cos(nominal.lat[-1]) * np.cos(truth.lon[-1] - nominal.lon[-1]))
+    print(f"end point {np.arccos(min(cosd, 1.0)) * 6371.0:.1f} km from the shaped flight's")
+    assert np.arccos(min(cosd, 1.0)) * 6371.0 < 50.0
+    # outside the rolls the bank stays within the attitude deadband (plus the pulse overshoot)
+    err = np.degrees(np.abs(truth.bank - guidance.bank(truth.t)))
+    outside = ~np.any([(truth.t >= T) & (truth.t < T + 40.0) for T in rolls], axis=0)
+    tol = scenario.truth.rcs.attitude_deadband_deg + 0.1
+    print(f"|μ − μ_cmd| outside rolls: max {err[outside].max():.3f}° (tolerance {tol:.2f}°)")
+    assert err[outside].max() <= tol                   # measured 0.549°
+    # rolls start at once (no command shaping) and are flown at the reversal rate
+    starts = _roll_starts(truth, rolls, threshold_deg_s=0.5)
+    print("rcs roll start − schedule (s):", np.round(starts - rolls, 3))
+    assert np.all((starts >= rolls) & (starts - rolls <= 0.5))
+    mudot = np.degrees(np.gradient(np.unwrap(truth.bank), truth.t))
+    for T in rolls:
+        window = (truth.t > T) & (truth.t < T + 30.0)
+        assert np.abs(mudot[window]).max() == pytest.approx(scenario.truth.bank.roll_rate_deg_s, rel=0.08)
+        settled = truth.t[(truth.t > T + 1.0) & (err < 1.0)][0] - T
+        assert settled <= 30.0                         # measured 15–26 s
+
+
+@pytest.mark.parametrize("which", ["shaped", "rcs"])
+def test_start_is_trimmed(which, sts1_truth, rcs_truth):
+    """The flight starts in the control law's equilibrium: |ω̇| over the first 2 s is that of
+    quiescent flight (470–490 s), not the 0.21 °/s² pitch transient of a start at rest; the
+    entry-interface state is kept (α = α_cmd, β and μ within the stated tolerance)."""
+    scenario, truth = sts1_truth if which == "shaped" else rcs_truth
+    guidance = Guidance(scenario.truth.alpha_schedule, scenario.truth.bank)
+    t = truth.t[:-1]
+    wdot = np.degrees(np.linalg.norm(np.diff(truth.w_body, axis=0), axis=1) / scenario.truth.step_s)
+    start, calm = wdot[t < t[0] + 2.0].max(), wdot[(t > 470.0) & (t < 490.0)].max()
+    drift = np.degrees(np.abs(truth.w_body[0] - truth.w_body[np.searchsorted(truth.t, t[0] + 1.0)]).max())
+    print(f"{which}: max |ω̇| first 2 s {start:.2e} °/s², quiescent {calm:.2e} °/s²; "
+          f"|ω(1 s) − ω(0)| {drift:.1e} °/s; α0 − α_cmd {np.degrees(truth.alpha[0] - guidance.alpha(truth.mach[0])):.1e}°, "
+          f"β0 {np.degrees(truth.beta[0]):.2e}°, μ0 {np.degrees(truth.bank[0]):.2e}°")
+    assert start <= 2.0 * calm
+    assert drift <= 3e-6                               # measured 1.4e-6 °/s
+    assert np.degrees(abs(truth.alpha[0] - guidance.alpha(truth.mach[0]))) <= 1e-6
+    assert np.degrees(abs(truth.beta[0])) <= 0.003     # measured 0.0015° (the yaw loop's r_s = K_β β)
+    assert np.degrees(abs(truth.bank[0])) <= 1e-4      # measured 6e-5° shaped, 0 rcs
+
+
+def test_sts1_rcs_paper_level_preprocessing(rcs_truth):
+    """Table 1 errors, interpolating splines, per axis rms: ≤ 0.01 °/s and ≤ 1 mg in the
+    paper's quiescent stretch (Fig. 7, 460–490 s). Between the rolls the jets' limit-cycle
+    pulses (a rate step of a·40 ms each, ~every 20 s) raise the rate error above 0.01 °/s:
+    a finding, bounded here at its measured level."""
+    from estimator.preprocess import PreprocessOptions, preprocess
+    from sim.sensors import seeds
+    from sim.sensors.platform_imu import simulate
+    scenario, truth = rcs_truth
+    imu, _ = simulate(scenario.sensors.platform_imu, truth, None, seeds(scenario.seed)["platform_imu"])
+    t = truth.t[::6]
+    t = t[(t >= max(r.t[r.valid][0] for r in imu)) & (t <= min(r.t[r.valid][-1] for r in imu))]
+    sd = preprocess(imu, PreprocessOptions(), t=t).strapdown
+    k = np.searchsorted(truth.t, sd.t)
+    ew = np.degrees(sd.w_body - truth.w_body[k])
+    ef = (sd.f_body - truth.f_body[k]) / (1e-3 * G0)
+    rolls = Guidance(scenario.truth.alpha_schedule, scenario.truth.bank).roll_times()
+    fig7 = (t > 460.0) & (t < 490.0)
+    between = ~np.any([(t > T - 5.0) & (t < T + 45.0) for T in rolls], axis=0) & (t > rolls[0])
+    rms = lambda e, m: np.sqrt(np.mean(e[m] ** 2, axis=0))
+    print(f"Fig. 7 stretch: rate rms {rms(ew, fig7).round(4)} °/s, accel rms {rms(ef, fig7).round(3)} mg; "
+          f"between rolls: rate rms {rms(ew, between).round(4)} °/s, accel rms {rms(ef, between).round(3)} mg")
+    assert np.all(rms(ew, fig7) <= 0.01) and np.all(rms(ef, fig7) <= 1.0)
+    assert np.all(rms(ef, between) <= 1.0)
+    assert 0.008 <= rms(ew, between).max() <= 0.025
