@@ -128,16 +128,20 @@ class RcsSettings(StrictModel):
     """``truth.rcs``: the jet-like roll law of ``attitude_control: rcs`` (orbiter.xml, channel
     "roll jets"). Stability-axis roll acceleration ∈ {−a, 0, +a}; a phase-plane switching law
     toward the raw bank command: desired rate 0 inside the attitude deadband, else along the
-    parabola of deceleration 0.8·a beyond it, capped at ``bank.roll_rate_deg_s``; jets fire
-    when the rate error leaves the rate deadband and stay on until it is removed and for at
-    least the minimum on-time (Shuttle primary jets: 40 ms minimum impulse)."""
+    parabola of deceleration 0.8·a beyond it, capped at ``bank.roll_rate_deg_s`` and near
+    the deadband edge by 1 s⁻¹ × (|e| − deadband); jets fire when the rate error leaves the
+    rate deadband and stay on until it is removed and for at least the minimum on-time
+    (Shuttle primary jets: 40 ms minimum impulse)."""
 
     roll_accel_limit_deg_s2: float = Field(1.5, ge=0.5, le=6.0, allow_inf_nan=False,
                                            description="jet stability-axis roll acceleration a")
     attitude_deadband_deg: float = Field(0.5, gt=0.0, le=5.0, allow_inf_nan=False,
                                          description="bank error below which no rate is demanded")
-    rate_deadband_deg_s: float = Field(0.1, gt=0.0, le=1.0, allow_inf_nan=False,
-                                       description="roll-rate error that switches a jet on")
+    rate_deadband_deg_s: float | None = Field(
+        None, gt=0.0, le=1.0, allow_inf_nan=False,
+        description="roll-rate error that switches a jet on; default: 0.1 °/s or the rate step "
+                    "of one minimum firing, a × min_on_time_s, whichever is larger (below half "
+                    "that step one firing crosses the deadband and the jets chatter)")
     min_on_time_s: float = Field(0.04, ge=0.0, le=0.5, allow_inf_nan=False,
                                  description="shortest jet firing (rounded up to whole steps)")
 
@@ -304,9 +308,18 @@ def _set_attitude_control(fdm, s: "TruthSettings") -> None:
     fdm["fcs/attitude-control-mode"] = ATTITUDE_CONTROL_MODES[s.attitude_control]
     fdm["fcs/rcs/roll-accel-rad_sec2"] = math.radians(s.rcs.roll_accel_limit_deg_s2)
     fdm["fcs/rcs/attitude-deadband-rad"] = math.radians(s.rcs.attitude_deadband_deg)
-    fdm["fcs/rcs/rate-deadband-rad_sec"] = math.radians(s.rcs.rate_deadband_deg_s)
-    # whole steps: a firing of n steps lasts n·dt; the FCS compares its count with this
-    fdm["fcs/rcs/min-on-time-sec"] = (math.ceil(s.rcs.min_on_time_s / s.step_s - 1e-9) - 0.5) * s.step_s
+    n_min = math.ceil(s.rcs.min_on_time_s / s.step_s - 1e-9)      # a firing lasts whole steps
+    fdm["fcs/rcs/rate-deadband-rad_sec"] = math.radians(rate_deadband_deg_s(s))
+    # the FCS forces the jet on while its on-time (n·dt after n frames) is below this
+    fdm["fcs/rcs/min-on-time-sec"] = (n_min - 0.5) * s.step_s
+
+
+def rate_deadband_deg_s(s: "TruthSettings") -> float:
+    """``truth.rcs.rate_deadband_deg_s``, or its default (see :class:`RcsSettings`)."""
+    if s.rcs.rate_deadband_deg_s is not None:
+        return s.rcs.rate_deadband_deg_s
+    n_min = math.ceil(s.rcs.min_on_time_s / s.step_s - 1e-9)
+    return max(0.1, s.rcs.roll_accel_limit_deg_s2 * n_min * s.step_s)
 
 
 TRIM_SPAN_S = 0.5

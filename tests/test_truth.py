@@ -242,9 +242,10 @@ def test_rcs_roll_acceleration_comes_in_jet_steps(rcs_truth):
     assert np.abs(x).max() <= 1.0 + 1e-6
     jumps = np.abs(np.diff(x)[change])                 # each switch completes within one step
     assert np.all(np.isin(np.round(jumps), [1.0, 2.0])) and np.abs(jumps - np.round(jumps)).max() <= 2e-6
-    assert firings.min() == math.ceil(rcs.min_on_time_s / dt - 1e-9)
-    assert 400 <= len(firings) <= 1600                 # measured 827: reversals and limit cycle
-    assert 0.02 <= np.mean(level != 0) <= 0.08         # measured 0.039
+    n_min = math.ceil(rcs.min_on_time_s / dt - 1e-9)
+    assert n_min <= firings.min() <= 2 * n_min         # measured 7 steps (minimum 5)
+    assert 80 <= len(firings) <= 260                   # measured 132: rolls and limit cycle
+    assert 0.011 <= np.mean(level != 0) <= 0.044       # measured 0.022
 
 
 def test_rcs_flies_the_same_entry_and_follows_the_bank(rcs_truth, sts1_truth):
@@ -261,12 +262,13 @@ def test_rcs_flies_the_same_entry_and_follows_the_bank(rcs_truth, sts1_truth):
             + np.cos(truth.lat[-1]) * np.cos(nominal.lat[-1]) * np.cos(truth.lon[-1] - nominal.lon[-1]))
     print(f"end point {np.arccos(min(cosd, 1.0)) * 6371.0:.1f} km from the shaped flight's")
     assert np.arccos(min(cosd, 1.0)) * 6371.0 < 50.0
-    # outside the rolls the bank stays within the attitude deadband (plus the pulse overshoot)
+    # outside the rolls the bank stays within the attitude deadband plus the edge of the
+    # phase plane (the desired rate rises as 1 s⁻¹ × the excess, so a jet fires ~0.1–0.3° out)
     err = np.degrees(np.abs(truth.bank - guidance.bank(truth.t)))
     outside = ~np.any([(truth.t >= T) & (truth.t < T + 40.0) for T in rolls], axis=0)
-    tol = scenario.truth.rcs.attitude_deadband_deg + 0.1
+    tol = scenario.truth.rcs.attitude_deadband_deg + 0.5
     print(f"|μ − μ_cmd| outside rolls: max {err[outside].max():.3f}° (tolerance {tol:.2f}°)")
-    assert err[outside].max() <= tol                   # measured 0.549°
+    assert err[outside].max() <= tol                   # measured 0.80°
     # rolls start at once (no command shaping) and are flown at the reversal rate
     starts = _roll_starts(truth, rolls, threshold_deg_s=0.5)
     print("rcs roll start − schedule (s):", np.round(starts - rolls, 3))
@@ -324,4 +326,4 @@ def test_sts1_rcs_paper_level_preprocessing(rcs_truth):
           f"between rolls: rate rms {rms(ew, between).round(4)} °/s, accel rms {rms(ef, between).round(3)} mg")
     assert np.all(rms(ew, fig7) <= 0.01) and np.all(rms(ef, fig7) <= 1.0)
     assert np.all(rms(ef, between) <= 1.0)
-    assert 0.008 <= rms(ew, between).max() <= 0.025
+    assert 0.008 <= rms(ew, between).max() <= 0.02      # measured 0.0105 °/s (roll axis)

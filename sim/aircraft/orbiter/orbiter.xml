@@ -124,6 +124,8 @@
     <property value="0.04"> fcs/rcs/min-on-time-sec </property>
     <!-- the switching parabola decelerates at this fraction of a (margin for the lag) -->
     <property value="0.8"> fcs/rcs/decel-fraction </property>
+    <!-- and is capped by a linear rise, rate gain x (|e| - e_db), near the deadband edge -->
+    <property value="1.0"> fcs/rcs/edge-gain-per-sec </property>
 
     <!-- Command shaping: a real orbiter's roll and pitch accelerations are limited, and
          the flight software ramps its commands. Two first-order lags after the rate
@@ -218,7 +220,9 @@
          e = mu_cmd - mu (raw command), rate ps = p cos(alpha) + r sin(alpha) (Earth-relative
          body rates). Desired rate: 0 inside the attitude deadband, else toward the command
          along the parabola of a constant deceleration k a beyond the deadband, capped at
-         the reversal rate: w_des = sign(e) min(w_max, sqrt(2 k a (|e| - e_db))).
+         the reversal rate and, near the deadband edge, by a linear rise (without it the
+         parabola's infinite slope at the edge makes the jets chatter there):
+         w_des = sign(e) min(w_max, sqrt(2 k a (|e| - e_db)), K_edge (|e| - e_db)).
          Jets: fire +-a when |w_des - ps| exceeds the rate deadband; once on, stay on until
          the rate error has been removed (sign change) and for at least the minimum on-time.
          The jet state and its on-time are read one frame late by the switch (their own
@@ -261,6 +265,16 @@
                   </max>
                 </product>
               </sqrt>
+              <product>
+                <property> fcs/rcs/edge-gain-per-sec </property>
+                <max>
+                  <value> 0.0 </value>
+                  <difference>
+                    <property> fcs/rcs/bank-error-rad </property>
+                    <property> fcs/rcs/attitude-deadband-rad </property>
+                  </difference>
+                </max>
+              </product>
             </min>
             <min>
               <property> fcs/bank-rate-limit-rad_sec </property>
@@ -281,6 +295,19 @@
                   </max>
                 </product>
               </sqrt>
+              <product>
+                <property> fcs/rcs/edge-gain-per-sec </property>
+                <max>
+                  <value> 0.0 </value>
+                  <difference>
+                    <value> 0.0 </value>
+                    <sum>
+                      <property> fcs/rcs/bank-error-rad </property>
+                      <property> fcs/rcs/attitude-deadband-rad </property>
+                    </sum>
+                  </difference>
+                </max>
+              </product>
             </min>
           </difference>
         </function>
