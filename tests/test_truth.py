@@ -327,3 +327,21 @@ def test_sts1_rcs_paper_level_preprocessing(rcs_truth):
     assert np.all(rms(ew, fig7) <= 0.01) and np.all(rms(ef, fig7) <= 1.0)
     assert np.all(rms(ef, between) <= 1.0)
     assert 0.008 <= rms(ew, between).max() <= 0.02      # measured 0.0105 °/s (roll axis)
+
+
+@pytest.mark.parametrize("assignment, field", [
+    ("truth.attitude_control=jets", "truth.attitude_control"),
+    ("truth.rcs.roll_accel_limit_deg_s2=7", "truth.rcs.roll_accel_limit_deg_s2"),
+    ("truth.rcs.roll_accel_limit_deg_s2=.nan", "truth.rcs.roll_accel_limit_deg_s2"),
+    ("truth.rcs.rate_deadband_deg_s=0", "truth.rcs.rate_deadband_deg_s"),
+    ("truth.rcs.min_on_time_s=-0.01", "truth.rcs.min_on_time_s"),
+    ("truth.rcs.jet_count=4", "truth.rcs.jet_count"),
+])
+def test_bad_rcs_settings_name_the_field(assignment, field):
+    from estimator.errors import InputError
+    from sim.scenario import load_scenario
+    path = Path(__file__).resolve().parents[1] / "scenarios" / "sts1_rcs.yaml"
+    with pytest.raises(InputError) as exc:
+        load_scenario(path, [assignment])
+    message = str(exc.value)
+    assert "\n" not in message and f"{field}:" in message and "sts1_rcs.yaml" in message, message
