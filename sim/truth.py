@@ -6,6 +6,13 @@ loop); the guidance (``sim/guidance.py``) writes α and bank commands once per g
 cycle. Per step the loop only reads the state (cached property nodes, 17 doubles); every
 derived quantity is computed vectorized afterwards.
 
+Start and roll law. The flight starts trimmed (:func:`_trim`): body rates equal to the
+rotation of the flight-path frame, and the small bank and sideslip at which the continuous
+loops command exactly those rates, so the first samples carry no start-up transient (a
+start at rest pitched at 0.21 °/s² for ~1 s). ``truth.attitude_control`` selects the roll
+law in the FCS: ``shaped`` (rate-limited, lagged bank command, continuous loop) or ``rcs``
+(jet-like: stability-axis roll acceleration ∈ {−a, 0, +a}, :class:`RcsSettings`).
+
 Sample alignment. ``FGFDMExec::Run`` integrates the state first (FGPropagate, with the
 derivatives of the previous frame) and then runs every other model on the new state, so
 after ``run()`` the state, forces, Mach and q̄ all belong to the same instant t_k (the
