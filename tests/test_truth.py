@@ -78,9 +78,11 @@ def test_differentiated_velocity_minus_gravity_is_sensed_acceleration(sts1_truth
     assert np.abs((truth.v_m50[3:] - truth.v_m50[2:-1]) / dt - ab3).max() < 1e-7
 
 
-def test_attitude_integrated_from_inertial_rates(sts1_truth):
-    """Integrating w_body (second order over each step, Buss) gives the truth attitude ≤ 1e-6 rad."""
-    scenario, truth = sts1_truth
+@pytest.mark.parametrize("flight", ["sts1_truth", "rcs_truth"])
+def test_attitude_integrated_from_inertial_rates(flight, request):
+    """Integrating w_body (second order over each step, Buss) gives the truth attitude ≤ 1e-6 rad
+    (also with the rcs truth's angular-acceleration steps)."""
+    scenario, truth = request.getfixturevalue(flight)
     dt = scenario.truth.step_s
     w = truth.w_body
     dw = np.diff(w, axis=0)
