@@ -315,18 +315,21 @@ def _set_attitude_control(fdm, s: "TruthSettings") -> None:
     fdm["fcs/attitude-control-mode"] = ATTITUDE_CONTROL_MODES[s.attitude_control]
     fdm["fcs/rcs/roll-accel-rad_sec2"] = math.radians(s.rcs.roll_accel_limit_deg_s2)
     fdm["fcs/rcs/attitude-deadband-rad"] = math.radians(s.rcs.attitude_deadband_deg)
-    n_min = math.ceil(s.rcs.min_on_time_s / s.step_s - 1e-9)      # a firing lasts whole steps
     fdm["fcs/rcs/rate-deadband-rad_sec"] = math.radians(rate_deadband_deg_s(s))
     # the FCS forces the jet on while its on-time (n·dt after n frames) is below this
-    fdm["fcs/rcs/min-on-time-sec"] = (n_min - 0.5) * s.step_s
+    fdm["fcs/rcs/min-on-time-sec"] = (min_on_steps(s) - 0.5) * s.step_s
+
+
+def min_on_steps(s: "TruthSettings") -> int:
+    """The shortest jet firing in whole JSBSim steps (``truth.rcs.min_on_time_s`` rounded up)."""
+    return math.ceil(s.rcs.min_on_time_s / s.step_s - 1e-9)
 
 
 def rate_deadband_deg_s(s: "TruthSettings") -> float:
     """``truth.rcs.rate_deadband_deg_s``, or its default (see :class:`RcsSettings`)."""
     if s.rcs.rate_deadband_deg_s is not None:
         return s.rcs.rate_deadband_deg_s
-    n_min = math.ceil(s.rcs.min_on_time_s / s.step_s - 1e-9)
-    return max(0.1, s.rcs.roll_accel_limit_deg_s2 * n_min * s.step_s)
+    return max(0.1, s.rcs.roll_accel_limit_deg_s2 * min_on_steps(s) * s.step_s)
 
 
 TRIM_SPAN_S = 0.5
