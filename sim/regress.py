@@ -172,6 +172,22 @@ def sts1_nominal(ctx: Context) -> dict:
     return run_metrics(ctx.run("sts1_nominal"))
 
 
+def sts1_rcs(ctx: Context) -> dict:
+    """Jet-flown rolls: the run, and per-axis rms errors between the first roll and the
+    first reversal (750–1290 s: the jets' limit cycle, no roll manoeuvre)."""
+    from sim.score import truth_at
+    r = ctx.run("sts1_rcs")
+    sd = r.preprocessed.strapdown
+    m = (sd.t >= 750.0) & (sd.t <= 1290.0)
+    dw = (sd.w_body[m] - truth_at(r.truth, "w_body", sd.t[m])) / DEG
+    df = (sd.f_body[m] - truth_at(r.truth, "f_body", sd.t[m])) / MG
+    out = run_metrics(r)
+    for axis, w, f in zip("xyz", np.sqrt(np.mean(dw**2, axis=0)), np.sqrt(np.mean(df**2, axis=0))):
+        out[f"rcs.between_rolls.rate_rms_dps.{axis}"] = float(w)
+        out[f"rcs.between_rolls.accel_rms_mg.{axis}"] = float(f)
+    return out
+
+
 def misalignment_sweep(ctx: Context, workers: int = 2) -> dict:
     import tempfile
 
@@ -217,6 +233,7 @@ CASES = {c.name: c for c in (
                                             "outliers.good_rejected": 0.0}),
     Case("acip_comparison", acip_comparison, COUNTS),
     Case("singularity", singularity, COUNTS),
+    Case("sts1_rcs", sts1_rcs, COUNTS),
     Case("misalignment_sweep", misalignment_sweep, {}),
 )}
 
