@@ -18,6 +18,18 @@ def _scenario(args):
     return load_scenario(args.scenario, args.set or ())
 
 
+def _default_output(args, scenario, suffix: str = "") -> Path:
+    """``results/<scenario><suffix>.h5``; with ``--set`` overrides that change the scenario
+    ``results/<scenario>-<digest><suffix>.h5`` (sim.scenario.output_stem), so a study never
+    overwrites the baseline's results. The hashed name is announced on stderr on success."""
+    from sim.scenario import output_stem
+    stem = output_stem(args.scenario, args.set or (), scenario)
+    path = Path("results") / f"{stem}{suffix}.h5"
+    if stem != scenario.name:
+        args.notes.append(f"bet: output: {path} (default name for these --set overrides; -o names another)")
+    return path
+
+
 def _output(output, *inputs, flag: str = "-o", directory: bool = False) -> Path:
     """The checked output location (before any work): never an input, writable (h5store.check_output)."""
     from estimator.h5store import check_output
@@ -44,8 +56,36 @@ def _dumps(value) -> str:
 
 def cmd_validate(args) -> int:
     scenario = _scenario(args)
-    print(f"{args.scenario}: ok ({scenario.name})")
+    if args.print:
+        print(scenario.to_yaml(), end="")
+    else:
+        print(f"{args.scenario}: ok ({scenario.name})")
     return 0
+
+
+def require_usable_units(strapdown, selection) -> None:
+    """Refuse strapdown data with output samples no IMU unit covers (unit < 0, NaN): one
+    line naming the span, the units and the selection instead of NaN scores and "imu -1"."""
+    import numpy as np
+    none = np.flatnonzero(np.asarray(strapdown.unit) < 0)
+    if len(none) == 0:
+        return
+    t = strapdown.t[none]
+    units = sorted({int(u) for u in np.unique(strapdown.unit) if u > 0})
+    used = f"only imu {', '.join(map(str, units))} usable elsewhere" if units else "no unit usable at all"
+    how = f"selection {selection.mode}, preferred imu {selection.preferred}" if selection else "selection"
+    raise InputError(f"preprocess: no usable IMU unit at {len(none)} of {len(strapdown.t)} output samples, "
+                     f"t = {t[0]:.2f}–{t[-1]:.2f} s ({how}; {used})")
+
+
+def _run(scenario, output):
+    """sim.runner's run, refused (nothing written) when some output sample has no usable unit."""
+    from sim.runner import execute, write
+    result = execute(scenario)
+    require_usable_units(result.preprocessed.strapdown, result.preprocessed.selection)
+    result.summary["output"] = str(output)
+    write(result, scenario, output)
+    return result
 
 
 def cmd_truth(args) -> int:
@@ -114,10 +154,10 @@ def cmd_preprocess(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from sim.runner import default_output, run, summary_table
+    from sim.runner import summary_table
     scenario = _scenario(args)
-    output = _output(args.output or default_output(scenario), args.scenario)
-    result = run(scenario, output)
+    output = _output(args.output or _default_output(args, scenario), args.scenario)
+    result = _run(scenario, output)
     if args.json:
         print(_dumps(result.summary))
     else:
@@ -184,21 +224,102 @@ def cmd_estimate(args) -> int:
     return 0
 
 
+def _residual_counts(res) -> dict:
+    """The ``residuals`` block of a run summary (as sim.runner.execute builds it)."""
+    import numpy as np
+    return {"offered": int(len(res.t)), "accepted": int(res.accepted.sum()),
+            "rejected": {r: int(np.sum(res.reason == r)) for r in sorted(set(res.reason) - {""})}}
+
+
+def score_file(path: Path, truth_path: Path, formulation: str | None = None) -> dict:
+    """The run summary of ``bet run`` (sim.runner.execute's keys) for a file made step by
+    step: ``/strapdown`` (bet preprocess) scored against ``truth_path``'s ``/truth``, and
+    ``/estimate/<formulation>`` (bet estimate) when present. ``terms`` only when the file
+    holds ``/sensor_errors`` and ``scenario_yaml`` (a bet run file); ``timing`` is the
+    scoring time."""
+    import time
+
+    import h5py
+    import numpy as np
+    import yaml
+    from estimator.estimate import Estimate
+    from estimator.h5store import open_h5
+    from estimator.records import StrapdownData
+    from sim.scenario import Scenario
+    from sim.score import score_estimate, score_strapdown, score_terms
+    from sim.sensors import SensorData
+    from sim.truth import Truth
+    start = time.perf_counter()
+    with open_h5(truth_path) as f:
+        if "truth" not in f:
+            raise InputError(f"{truth_path}: no /truth group (make it with bet truth)")
+        truth_epoch = f.attrs.get("epoch_utc")
+        truth = Truth.from_h5(f)
+    with open_h5(path) as f:
+        if "strapdown" not in f:
+            raise InputError(f"{path}: no /strapdown group (make it with bet preprocess)")
+        epoch = f.attrs.get("epoch_utc")
+        if epoch is not None and truth_epoch is not None and str(epoch) != str(truth_epoch):
+            raise InputError(f"{path}: epoch_utc {epoch!s} differs from {truth_path}'s {truth_epoch!s}")
+        sd = StrapdownData.from_h5(f)
+        if sd.t[0] < truth.t[0] - 1e-9 or sd.t[-1] > truth.t[-1] + 1e-9:
+            raise InputError(f"{path}: /strapdown spans {sd.t[0]:.2f}–{sd.t[-1]:.2f} s, outside "
+                             f"{truth_path}'s /truth {truth.t[0]:.2f}–{truth.t[-1]:.2f} s")
+        summary = {"scenario": str(f.attrs.get("scenario", path.stem)),
+                   "seed": int(f.attrs["seed"]) if "seed" in f.attrs else None,
+                   "strapdown": score_strapdown(sd, truth)}
+        pre = f["preprocess"] if isinstance(f.get("preprocess"), h5py.Group) else None
+        summary["selection"] = str(pre.attrs.get("selection", "")) if pre is not None else ""
+        summary["rejected_samples"] = ({u: int(len(g["rejected_index"])) for u, g in pre["imu"].items()}
+                                       if pre is not None and "imu" in pre else {})
+        present = Estimate.formulations_in(f)
+        if formulation is not None and formulation not in present:
+            raise InputError(f"{path}: no /estimate/{formulation} (present: {', '.join(present) or 'none'})")
+        if formulation is None and len(present) > 1:
+            if "hybrid" not in present:
+                raise InputError(f"{path}: estimates {', '.join(present)}: choose one with --formulation")
+            formulation = "hybrid"
+        formulation = formulation or (present[0] if present else None)
+        if formulation is not None:
+            est = Estimate.from_h5(f, formulation)
+            summary["formulation"] = est.formulation
+            summary.update(score_estimate(est, truth))
+            summary["iterations"] = est.iterations
+            summary["converged"] = est.converged
+            summary["residuals"] = _residual_counts(est.residuals)
+            if "sensor_errors" in f and "scenario_yaml" in f.attrs:
+                errors = SensorData.from_h5(f).errors
+                scenario = Scenario.model_validate(yaml.safe_load(str(f.attrs["scenario_yaml"])))
+                unit = int(np.bincount(sd.unit[sd.unit > 0]).argmax()) if np.any(sd.unit > 0) else 0
+                bias = np.array([st.range_bias_m for st in scenario.sensors.tracking.stations])
+                summary["terms"] = score_terms(est, errors.get("platform_imu", {}), unit, bias)
+    summary["timing"] = {"score_s": round(time.perf_counter() - start, 3)}
+    summary["output"] = str(path)
+    return summary
+
+
+def cmd_score(args) -> int:
+    from sim.runner import summary_table
+    summary = score_file(args.file, args.truth, args.formulation)
+    print(_dumps(summary) if args.json else summary_table(summary))
+    return 0
+
+
 def cmd_montecarlo(args) -> int:
     from sim.montecarlo import montecarlo, run_scenario
     scenario = _scenario(args)
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: must be at least 1")
     if args.run is not None:
-        from sim.runner import run, summary_table
+        from sim.runner import summary_table
         if args.run < 0:
             raise InputError(f"--run {args.run}: run indices start at 0")
         one = run_scenario(scenario, args.run)
-        output = _output(args.output or Path("results") / f"{scenario.name}_run{args.run}.h5", args.scenario)
-        result = run(one, output)
+        output = _output(args.output or _default_output(args, scenario, f"_run{args.run}"), args.scenario)
+        result = _run(one, output)
         print(_dumps(result.summary) if args.json else summary_table(result.summary))
         return 0
-    output = _output(args.output or Path("results") / f"{scenario.name}_mc.h5", args.scenario)
+    output = _output(args.output or _default_output(args, scenario, "_mc"), args.scenario)
     stats = montecarlo(scenario, args.n, output, workers=args.workers, scheduler=args.scheduler,
                        force=args.force, progress=not args.no_progress)
     if args.json:
@@ -225,7 +346,7 @@ def cmd_sweep(args) -> int:
         runs, formulations = args.n or scenario.sweep.runs, scenario.sweep.formulations
     else:
         raise InputError("--param: required (the scenario has no sweep section)")
-    output = _output(args.output or Path("results") / f"{scenario.name}_sweep.h5", args.scenario)
+    output = _output(args.output or _default_output(args, scenario, "_sweep"), args.scenario)
     kwargs = {"formulations": formulations} if formulations else {}
     result = sweep(scenario, key, values, output, runs=runs, workers=args.workers,
                    scheduler=args.scheduler, force=args.force, progress=not args.no_progress, **kwargs)
@@ -268,14 +389,46 @@ def cmd_report(args) -> int:
 
 def cmd_figures(args) -> int:
     from sim.report import make_figures
-    _output(args.outdir, args.results, flag="-o", directory=True)
-    for path in make_figures(args.results, args.outdir):
+    outdir = args.outdir if args.outdir is not None else Path("results/figures") / args.results.stem
+    _output(outdir, args.results, flag="-o", directory=True)
+    for path in make_figures(args.results, outdir):
         print(path)
     return 0
 
 
+def _version() -> str:
+    """The installed distribution's version (importlib.metadata), or "unknown" when not installed."""
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("bet-testbed")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+PREPROCESS_FLAGS = {"rate_hz": "--rate", "attitude_path": "--path", "smoothing": "--smoothing",
+                    "unit": "--unit", "selection": "--selection", "t_start_s": "--start", "t_end_s": "--end"}
+"""PreprocessOptions fields that have their own flag (the others only ``--option KEY=VALUE``)."""
+
+
+def _preprocess_epilog() -> str:
+    """Every ``--option`` key with its default and description, from PreprocessOptions.model_fields."""
+    import json
+    import textwrap
+    from estimator.preprocess import PreprocessOptions
+    lines = ["--option keys (KEY=VALUE, value as YAML) with their defaults:"]
+    for name, field in PreprocessOptions.model_fields.items():
+        default = field.get_default(call_default_factory=True)
+        default = list(default) if isinstance(default, tuple) else default
+        flag = f" [{PREPROCESS_FLAGS[name]}]" if name in PREPROCESS_FLAGS else ""
+        head = f"  {name}={json.dumps(default)}{flag}"
+        text = f"{head:<44} {field.description or ''}".rstrip()
+        lines += textwrap.wrap(text, 100, subsequent_indent=" " * 45) or [head]
+    return "\n".join(lines)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bet", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     def with_scenario(p):
@@ -285,6 +438,8 @@ def build_parser() -> argparse.ArgumentParser:
         return p
 
     p = with_scenario(sub.add_parser("validate", help="check a scenario file"))
+    p.add_argument("--print", action="store_true",
+                   help="print the resolved scenario (extends, --set and defaults applied) as YAML")
     p.set_defaults(func=cmd_validate)
 
     p = with_scenario(sub.add_parser("truth", help="fly the entry in JSBSim and write /truth"))
@@ -296,7 +451,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", type=Path, required=True, help="output HDF5 file (sensors)")
     p.set_defaults(func=cmd_sense)
 
-    p = sub.add_parser("preprocess", help="platform data (/imu/N) → equivalent strapdown data (/strapdown)")
+    p = sub.add_parser("preprocess", help="platform data (/imu/N) → equivalent strapdown data (/strapdown)",
+                       epilog=_preprocess_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("sensors", type=Path, help="HDF5 file with /imu/N groups (from bet sense, or flight data)")
     p.add_argument("-o", "--output", type=Path, required=True, help="output HDF5 file (/strapdown, /preprocess)")
     p.add_argument("--rate", type=float, help="output rate, Hz (default 50)")
@@ -311,7 +467,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_preprocess)
     p = with_scenario(sub.add_parser("run", help="truth → sensors → preprocess → score, one results file"))
     p.add_argument("-o", "--output", type=Path, default=None,
-                   help="results HDF5 file (default results/<scenario>.h5)")
+                   help="results HDF5 file (default results/<scenario>.h5; with --set "
+                   "results/<scenario>-<8 hex digits of the change>.h5)")
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     p.set_defaults(func=cmd_run)
 
@@ -326,13 +483,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     p.set_defaults(func=cmd_estimate)
 
+    p = sub.add_parser("score", help="score a file made step by step (bet preprocess [→ bet estimate]) "
+                       "against a truth file: the summary of bet run")
+    p.add_argument("file", type=Path, help="HDF5 file with /strapdown (and /estimate/<formulation>)")
+    p.add_argument("--truth", type=Path, required=True, help="HDF5 file with /truth (from bet truth)")
+    p.add_argument("--formulation", choices=["hybrid", "classical", "classical_no_misalignment"],
+                   help="which /estimate to score (default: the only one, else hybrid)")
+    p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
+    p.set_defaults(func=cmd_score)
+
     p = with_scenario(sub.add_parser("montecarlo", help="N runs on dask; statistics; resumable"))
     p.add_argument("-n", type=int, default=100, help="number of runs (default 100)")
     grp = p.add_mutually_exclusive_group()
     grp.add_argument("--workers", type=int, help="LocalCluster worker processes (default 2)")
     grp.add_argument("--scheduler", help="address of an existing dask scheduler, e.g. tcp://host:8786")
     p.add_argument("-o", "--output", type=Path, default=None,
-                   help="results HDF5 file (default results/<scenario>_mc.h5)")
+                   help="results HDF5 file (default results/<scenario>_mc.h5, -<digest> with --set)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--force", action="store_true", help="replace results of another scenario/seed/overrides")
     p.add_argument("--run", type=int, default=None, metavar="K",
@@ -346,7 +512,7 @@ def build_parser() -> argparse.ArgumentParser:
     grp = p.add_mutually_exclusive_group()
     grp.add_argument("--workers", type=int, help="LocalCluster worker processes (default 2)")
     grp.add_argument("--scheduler", help="address of an existing dask scheduler")
-    p.add_argument("-o", "--output", type=Path, default=None, help="default results/<scenario>_sweep.h5")
+    p.add_argument("-o", "--output", type=Path, default=None, help="default results/<scenario>_sweep.h5 (-<digest> with --set)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--force", action="store_true", help="replace results of another sweep")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -365,8 +531,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("figures", help="PNG figures of a results file: Figs. 3–8 and the BET errors/residuals (bet run), or the Monte Carlo envelopes and NEES")
     p.add_argument("results", type=Path, help="results HDF5 file from bet run")
-    p.add_argument("-o", "--outdir", type=Path, default=Path("results/figures"),
-                   help="output folder (default results/figures)")
+    p.add_argument("-o", "--outdir", type=Path, default=None,
+                   help="output folder (default results/figures/<file stem>, as bet report)")
     p.set_defaults(func=cmd_figures)
     return parser
 
@@ -397,6 +563,7 @@ def main(argv: list[str] | None = None) -> int:
     import warnings
     from estimator import h5store
     args = build_parser().parse_args(argv)
+    args.notes = []                                   # lines for stderr when the command succeeds
     previous = {}
     for sig in (signal.SIGINT, signal.SIGTERM):      # SIGTERM cleans up like Ctrl-C
         current = signal.getsignal(sig)
@@ -413,7 +580,7 @@ def main(argv: list[str] | None = None) -> int:
             code = args.func(args)
         if h5store.interrupted:
             raise KeyboardInterrupt
-        for line in lines:
+        for line in lines + args.notes:
             print(line, file=sys.stderr)
         return code
     except InputError as exc:

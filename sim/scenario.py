@@ -7,6 +7,8 @@ naming the file and the field.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import re
 from pathlib import Path
 
@@ -105,12 +107,46 @@ def apply_override(data: dict, assignment: str) -> None:
             node = child
 
 
+def _section_model(loc: tuple):
+    """The pydantic model of the section at ``loc`` (a validation error's location minus
+    its last item) in :class:`Scenario`, or None (list indices and ``X | None`` followed)."""
+    import typing
+    from pydantic import BaseModel
+
+    def models(annotation):
+        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+            return [annotation]
+        return [m for arg in typing.get_args(annotation) for m in models(arg)]
+
+    model = Scenario
+    for part in loc:
+        if isinstance(part, int) or str(part).isdigit():
+            continue                                    # into a list: same item model
+        field = model.model_fields.get(str(part))
+        found = models(field.annotation) if field is not None else []
+        if not found:
+            return None
+        model = found[0]
+    return model
+
+
+def did_you_mean(loc: tuple) -> str:
+    """`` (did you mean X?)`` for an unknown field name close to one of its section's fields
+    (difflib.get_close_matches), else ``""``."""
+    import difflib
+    model = _section_model(tuple(loc[:-1]))
+    if model is None or not isinstance(loc[-1], str):
+        return ""
+    close = difflib.get_close_matches(loc[-1], list(model.model_fields), n=1)
+    return f" (did you mean {close[0]}?)" if close else ""
+
+
 def _format_error(path, exc: ValidationError) -> str:
     err = exc.errors()[0]
     loc = ".".join(str(p) for p in err["loc"]) or "(top level)"
     msg = err["msg"].removeprefix("Value error, ")
     if err["type"] == "extra_forbidden":
-        msg = "unknown field"
+        msg = "unknown field" + (did_you_mean(tuple(err["loc"])) if err["loc"] else "")
     more = f" (+{exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
     return f"{path}: {loc}: {msg}{more}"
 
@@ -170,3 +206,61 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ())
         return Scenario.model_validate(data)
     except ValidationError as exc:
         raise InputError(_format_error(path, exc)) from None
+
+
+def _flatten(node, prefix: str = "") -> dict:
+    """``{dotted.key: leaf}`` of a scenario dump (mappings descended, lists of mappings by index)."""
+    if isinstance(node, dict):
+        items = node.items()
+    elif isinstance(node, list) and node and all(isinstance(v, dict) for v in node):
+        items = ((str(i), v) for i, v in enumerate(node))
+    else:
+        return {prefix.rstrip("."): node}
+    out = {}
+    for key, value in items:
+        out.update(_flatten(value, f"{prefix}{key}."))
+    return out
+
+
+IDENTITY_FIELDS = ("name", "description")
+"""Fields that do not count as a change of the scenario for :func:`override_digest`."""
+
+
+def override_diff(path: str | Path, overrides, scenario: Scenario | None = None) -> dict:
+    """The fields the ``--set`` overrides change in the resolved scenario of ``path``:
+    ``{dotted.key: new value}`` (JSON values; ``None`` for a field the overrides remove),
+    without ``name``/``description``. When the file alone does not validate, the normalized
+    override list itself (``{key: parsed value}``, the last assignment of a key winning)."""
+    scenario = scenario if scenario is not None else load_scenario(path, overrides)
+    new = _flatten(scenario.model_dump(mode="json"))
+    try:
+        base = _flatten(load_scenario(path).model_dump(mode="json"))
+    except InputError:                          # only the overrides make it valid
+        out = {}
+        for assignment in overrides:
+            key, text = assignment.split("=", 1)
+            out[re.sub(r"\[(\d+)\]", r".\1", key.strip())] = yaml.safe_load(text) if text.strip() else None
+        return out
+    return {k: new.get(k) for k in sorted(set(base) | set(new))
+            if k.split(".")[0] not in IDENTITY_FIELDS and base.get(k, ...) != new.get(k, ...)}
+
+
+def override_digest(path: str | Path, overrides, scenario: Scenario | None = None) -> str | None:
+    """8 hex digits naming what ``--set`` changed: sha256 of :func:`override_diff` as
+    canonical JSON (sorted keys, no spaces). None when the overrides change nothing. The
+    same resolved scenario gives the same digest whatever the order or spelling of the
+    overrides (``stations[1]`` = ``stations.1``, ``1`` = ``1.0`` for a float field)."""
+    if not overrides:
+        return None
+    diff = override_diff(path, overrides, scenario)
+    if not diff:
+        return None
+    text = json.dumps(diff, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:8]
+
+
+def output_stem(path: str | Path, overrides, scenario: Scenario) -> str:
+    """The stem of a default output name: ``<scenario>``, or ``<scenario>-<digest>`` when
+    ``--set`` changed the scenario (so a study never overwrites the baseline's results)."""
+    digest = override_digest(path, overrides, scenario)
+    return scenario.name if digest is None else f"{scenario.name}-{digest}"
