@@ -144,13 +144,51 @@ def cmd_preprocess(args) -> int:
                        ("t_end_s", args.end)):
         if value is not None:
             fields[key] = value
-    result = preprocess_file(args.sensors, args.output, options_from(fields))
+    options = options_from(fields)
+    check_preprocess_grid(args.sensors, options)
+    result = preprocess_file(args.sensors, args.output, options)
     sd = result.strapdown
     rejected = sum(r.n_rejected for r in result.samples.values())
     print(f"wrote {args.output}: /strapdown {len(sd.t)} samples, t = {sd.t[0]:.2f}…{sd.t[-1]:.2f} s, "
           f"{int(sd.in_gap.sum())} in gaps, {rejected} input samples rejected; "
           f"{result.selection.describe()}")
     return 0
+
+
+def _time_span(path: Path) -> tuple[float, float] | None:
+    """First and last finite time tag over every ``/imu/N/t`` of ``path``, or None when the
+    file cannot be read that far (its reader then reports the defect)."""
+    import numpy as np
+    from estimator.h5store import open_h5
+    from estimator.records import PlatformData
+    try:
+        with open_h5(path) as f:
+            tags = [np.asarray(f[f"imu/{u}/t"][()], float).ravel() for u in PlatformData.units_in(f)]
+    except (InputError, KeyError, TypeError, ValueError, OSError):
+        return None
+    tags = np.concatenate(tags) if tags else np.empty(0)
+    tags = tags[np.isfinite(tags)]
+    return (float(tags.min()), float(tags.max())) if len(tags) else None
+
+
+def check_preprocess_grid(path: Path, options) -> None:
+    """Refuse an output grid above sim.scenario.MAX_OUTPUT_SAMPLES before any work: over
+    [t_start_s, t_end_s], the missing ends taken from the file's time tags."""
+    from sim.scenario import check_output_samples
+    t0, t1 = options.t_start_s, options.t_end_s
+    if t0 is None or t1 is None:
+        span = _time_span(path)
+        if span is None:
+            return
+        t0 = span[0] if t0 is None else t0
+        t1 = span[1] if t1 is None else t1
+    start = "t_start_s" if options.t_start_s is not None else f"first /imu/N/t {t0:g} s"
+    stop = "t_end_s" if options.t_end_s is not None else f"last /imu/N/t {t1:g} s"
+    try:
+        check_output_samples(t0, t1, options.rate_hz, f"preprocess: ({stop} − {start}) · rate_hz + 1")
+    except ValueError as exc:
+        from_file = options.t_start_s is None or options.t_end_s is None
+        raise InputError(f"{path}: {exc}" if from_file else str(exc)) from None
 
 
 def cmd_run(args) -> int:

@@ -13,7 +13,7 @@ import re
 from pathlib import Path
 
 import yaml
-from pydantic import Field, ValidationError, field_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
 from estimator.errors import InputError
 from estimator.frames import parse_epoch_utc
@@ -24,6 +24,25 @@ from sim.schema import StrictModel
 from sim.sweep import SweepSettings
 from sim.sensors import SensorSettings
 from sim.truth import TruthSettings
+
+
+MAX_OUTPUT_SAMPLES = 5_000_000
+"""Upfront guard on the preprocessor's output grid: (t_end − t_start) · rate_hz + 1 above
+this is refused before any work. Measured peak memory of ``bet preprocess`` with three
+units is ≈ 0.5 kB per output sample (1.9 GB at 3.66 M samples: sts1 at 2000 Hz), so
+≈ 2.6 GB at the limit; the default 50 Hz over a 30-min entry is 92 k samples."""
+
+
+def check_output_samples(t_start_s: float, t_end_s: float, rate_hz: float, fields: str) -> int:
+    """The number of output samples of a grid of ``rate_hz`` over [t_start_s, t_end_s]
+    (an upper bound: the grid of estimator.preprocess.output_grid has at most this many);
+    ValueError naming ``fields`` and the limit above :data:`MAX_OUTPUT_SAMPLES`."""
+    n = (t_end_s - t_start_s) * rate_hz + 1.0
+    if n > MAX_OUTPUT_SAMPLES:
+        count = f"{n:,.0f}" if n < 1e12 else f"{n:.3g}"
+        raise ValueError(f"{fields} = {count} output samples exceeds the limit of {MAX_OUTPUT_SAMPLES:,}; "
+                         f"lower the rate or shorten the span")
+    return max(int(n), 0)
 
 
 class Scenario(StrictModel):
@@ -65,6 +84,19 @@ class Scenario(StrictModel):
         except InputError as exc:
             raise ValueError(str(exc).split(": ", 1)[-1]) from None
         return value
+
+    @model_validator(mode="after")
+    def _output_samples(self):
+        """The preprocessor's output grid over the longest possible flight, before flying."""
+        p, tr = self.preprocess, self.truth
+        t0 = p.t_start_s if p.t_start_s is not None else tr.entry_interface.time_s
+        end = tr.end.time_s if tr.end.time_s is not None else tr.end.max_time_s
+        t1 = p.t_end_s if p.t_end_s is not None else end
+        start = "preprocess.t_start_s" if p.t_start_s is not None else "truth.entry_interface.time_s"
+        stop = ("preprocess.t_end_s" if p.t_end_s is not None else
+                "truth.end.time_s" if tr.end.time_s is not None else "truth.end.max_time_s")
+        check_output_samples(t0, t1, p.rate_hz, f"preprocess: ({stop} − {start}) · rate_hz + 1")
+        return self
 
     def to_yaml(self) -> str:
         """The resolved scenario (overrides applied, defaults filled) as YAML text."""
@@ -143,11 +175,13 @@ def did_you_mean(loc: tuple) -> str:
 
 def _format_error(path, exc: ValidationError) -> str:
     err = exc.errors()[0]
-    loc = ".".join(str(p) for p in err["loc"]) or "(top level)"
+    loc = ".".join(str(p) for p in err["loc"])
     msg = err["msg"].removeprefix("Value error, ")
     if err["type"] == "extra_forbidden":
         msg = "unknown field" + (did_you_mean(tuple(err["loc"])) if err["loc"] else "")
     more = f" (+{exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
+    if not loc:                  # a Scenario-wide check: its message names the fields
+        return f"{path}: {msg}{more}"
     return f"{path}: {loc}: {msg}{more}"
 
 
