@@ -609,7 +609,7 @@ def main(argv: list[str] | None = None) -> int:
             with contextlib.suppress(ValueError):    # not in the main thread: leave it
                 signal.signal(sig, _terminate)
                 previous[sig] = current
-    source = getattr(args, "sensors", None) or getattr(args, "file", None)
+    source = getattr(args, "sensors", None) or getattr(args, "file", None) or getattr(args, "results", None)
     h5store.interrupted = False
     try:
         lines: list[str] = []
