@@ -233,6 +233,23 @@ def file_gap(data) -> tuple[float, float] | None:
     return None
 
 
+def _unit(data) -> int:
+    """The preferred unit of Figs. 4 and 8: the preprocess option's, else 2, else the lowest."""
+    options, imu = data[5], data[3]
+    return options.unit if options.unit in imu else (2 if 2 in imu else min(imu))
+
+
+def _plan(data, window_s=None, gap_s=None) -> FigurePlan:
+    truth, strapdown, _, imu, scenario, _ = data
+    reversals = scenario["truth"]["bank"].get("reversal_times_s") or [float(truth.t[len(truth.t) // 2])]
+    return FigurePlan(strapdown.t, imu, _unit(data), sorted(reversals), window_s, gap_s)
+
+
+def figure_plan(results: str | Path, window_s=None, gap_s=None) -> FigurePlan:
+    """The :class:`FigurePlan` :func:`paper_figures` follows for a results file."""
+    return _plan(_read_results(Path(results)), window_s, gap_s)
+
+
 def paper_figures(results: str | Path, outdir: str | Path, gap_s: tuple[float, float] | None = None,
                   window_s: tuple[float, float] | None = None) -> list[Path]:
     """Write fig3.png … fig8.png; return their paths. A figure the flight is too short for
@@ -251,11 +268,9 @@ def paper_figures(results: str | Path, outdir: str | Path, gap_s: tuple[float, f
     from estimator.records import PlatformData
 
     results, outdir = Path(results), Path(outdir)
-    truth, strapdown, acip, imu, scenario, options = _read_results(results)
+    truth, strapdown, acip, imu, scenario, options = data = _read_results(results)
     xlabel = _time_label(scenario.get("epoch_utc"))
-    reversals = scenario["truth"]["bank"].get("reversal_times_s") or [float(truth.t[len(truth.t) // 2])]
-    unit = options.unit if options.unit in imu else (2 if 2 in imu else min(imu))
-    plan = FigurePlan(strapdown.t, imu, unit, sorted(reversals), window_s, gap_s)
+    plan, unit = _plan(data, window_s, gap_s), _unit(data)
     for name, why in plan.skipped.items():
         if name == "fig5" or name == "fig6":
             continue
