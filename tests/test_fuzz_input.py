@@ -152,7 +152,7 @@ KINDS = ["missing", "nan", "truncate", "dtype", "shape", "order", "duplicate", "
                                   st.integers(0, 80), st.sampled_from([np.nan, np.inf, -np.inf, 1.0, -1.0])),
                         min_size=1, max_size=3),
        flags=st.lists(st.sampled_from([["--start", "nan"], ["--end", "inf"], ["--start", "470"],
-                                       ["--end", "460"], ["--smoothing", "adaptive"], ["--unit", "3"],
+                                       ["--end", "460"], ["--end", "1e9"], ["--start=-1e12"], ["--smoothing", "adaptive"], ["--unit", "3"],
                                        ["--selection", "average"], ["--option", "gap_factor=.nan"]]),
                       max_size=2))
 def test_preprocess_damaged_sensor_file(small_sensors, tmp_path_factory, damages, flags):
