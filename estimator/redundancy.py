@@ -51,7 +51,7 @@ class SelectionReport:
     alerts: list[str] = field(default_factory=list)
 
     def describe(self) -> str:
-        spans = ", ".join(f"{a:.2f}–{b:.2f} s: {'blend' if u == 0 else f'imu {u}'}"
+        spans = ", ".join(f"{a:.2f}–{b:.2f} s: {'blend' if u == 0 else 'no usable unit' if u < 0 else f'imu {u}'}"
                           for a, b, u in self.spans)
         failed = ", ".join(f"imu {u} from {t:.2f} s" for u, t in sorted(self.excluded_from_s.items()))
         return f"{self.mode} (preferred imu {self.preferred}); excluded: {failed or 'none'}; {spans}"

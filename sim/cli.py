@@ -63,26 +63,10 @@ def cmd_validate(args) -> int:
     return 0
 
 
-def require_usable_units(strapdown, selection) -> None:
-    """Refuse strapdown data with output samples no IMU unit covers (unit < 0, NaN): one
-    line naming the span, the units and the selection instead of NaN scores and "imu -1"."""
-    import numpy as np
-    none = np.flatnonzero(np.asarray(strapdown.unit) < 0)
-    if len(none) == 0:
-        return
-    t = strapdown.t[none]
-    units = sorted({int(u) for u in np.unique(strapdown.unit) if u > 0})
-    used = f"only imu {', '.join(map(str, units))} usable elsewhere" if units else "no unit usable at all"
-    how = f"selection {selection.mode}, preferred imu {selection.preferred}" if selection else "selection"
-    raise InputError(f"preprocess: no usable IMU unit at {len(none)} of {len(strapdown.t)} output samples, "
-                     f"t = {t[0]:.2f}–{t[-1]:.2f} s ({how}; {used})")
-
-
 def _run(scenario, output):
-    """sim.runner's run, refused (nothing written) when some output sample has no usable unit."""
+    """sim.runner's run and its results file (nothing written if the run is refused)."""
     from sim.runner import execute, write
     result = execute(scenario)
-    require_usable_units(result.preprocessed.strapdown, result.preprocessed.selection)
     result.summary["output"] = str(output)
     write(result, scenario, output)
     return result
@@ -262,13 +246,6 @@ def cmd_estimate(args) -> int:
     return 0
 
 
-def _residual_counts(res) -> dict:
-    """The ``residuals`` block of a run summary (as sim.runner.execute builds it)."""
-    import numpy as np
-    return {"offered": int(len(res.t)), "accepted": int(res.accepted.sum()),
-            "rejected": {r: int(np.sum(res.reason == r)) for r in sorted(set(res.reason) - {""})}}
-
-
 def score_file(path: Path, truth_path: Path, formulation: str | None = None) -> dict:
     """The run summary of ``bet run`` (sim.runner.execute's keys) for a file made step by
     step: ``/strapdown`` (bet preprocess) scored against ``truth_path``'s ``/truth``, and
@@ -284,7 +261,7 @@ def score_file(path: Path, truth_path: Path, formulation: str | None = None) -> 
     from estimator.h5store import open_h5
     from estimator.records import StrapdownData
     from sim.scenario import Scenario
-    from sim.score import score_estimate, score_strapdown, score_terms
+    from sim.score import residual_counts, score_estimate, score_strapdown, score_terms
     from sim.sensors import SensorData
     from sim.truth import Truth
     start = time.perf_counter()
@@ -324,7 +301,7 @@ def score_file(path: Path, truth_path: Path, formulation: str | None = None) -> 
             summary.update(score_estimate(est, truth))
             summary["iterations"] = est.iterations
             summary["converged"] = est.converged
-            summary["residuals"] = _residual_counts(est.residuals)
+            summary["residuals"] = residual_counts(est.residuals)
             if "sensor_errors" in f and "scenario_yaml" in f.attrs:
                 errors = SensorData.from_h5(f).errors
                 scenario = Scenario.model_validate(yaml.safe_load(str(f.attrs["scenario_yaml"])))

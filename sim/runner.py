@@ -9,6 +9,7 @@ import numpy as np
 from dataclasses import dataclass
 from pathlib import Path
 
+from estimator.errors import InputError
 from estimator.estimate import Estimate
 from estimator.filter import estimate as run_estimator
 from estimator.frames import EarthFrames
@@ -17,7 +18,7 @@ from estimator.records import InitialState
 from sim.results import results_file
 from sim.scenario import Scenario
 from sim.estimation import estimator_options, initial_state
-from sim.score import score_estimate, score_strapdown, score_terms
+from sim.score import residual_counts, score_estimate, score_strapdown, score_terms
 from sim.sensors import SensorData, sense
 from sim.truth import Truth, fly
 
@@ -49,6 +50,20 @@ def run(scenario: Scenario, output: str | Path | None = None, truth: Truth | Non
     return result
 
 
+def require_usable_units(strapdown, selection) -> None:
+    """Refuse strapdown data with output samples no IMU unit covers (unit < 0, NaN): one
+    line naming the span, the units and the selection instead of NaN scores and "imu -1"."""
+    none = np.flatnonzero(np.asarray(strapdown.unit) < 0)
+    if len(none) == 0:
+        return
+    t = strapdown.t[none]
+    units = sorted({int(u) for u in np.unique(strapdown.unit) if u > 0})
+    used = f"only imu {', '.join(map(str, units))} usable elsewhere" if units else "no unit usable at all"
+    how = f"selection {selection.mode}, preferred imu {selection.preferred}" if selection else "selection"
+    raise InputError(f"preprocess: no usable IMU unit at {len(none)} of {len(strapdown.t)} output samples, "
+                     f"t = {t[0]:.2f}–{t[-1]:.2f} s ({how}; {used})")
+
+
 def execute(scenario: Scenario, truth: Truth | None = None) -> RunResult:
     """Truth → sensors → preprocess → estimate → score, in memory (nothing written).
 
@@ -65,6 +80,7 @@ def execute(scenario: Scenario, truth: Truth | None = None) -> RunResult:
     mark = time.perf_counter()
     preprocessed = preprocess(sensors.imu, scenario.preprocess)
     clock["preprocess_s"] = time.perf_counter() - mark
+    require_usable_units(preprocessed.strapdown, preprocessed.selection)
     summary = {
         "scenario": scenario.name,
         "seed": scenario.seed,
@@ -85,10 +101,7 @@ def execute(scenario: Scenario, truth: Truth | None = None) -> RunResult:
         summary.update(score_estimate(est, truth))
         summary["iterations"] = est.iterations
         summary["converged"] = est.converged
-        res = est.residuals
-        summary["residuals"] = {"offered": int(len(res.t)), "accepted": int(res.accepted.sum()),
-                                "rejected": {r: int(np.sum(res.reason == r))
-                                             for r in sorted(set(res.reason) - {""})}}
+        summary["residuals"] = residual_counts(est.residuals)
         unit = int(np.bincount(sd.unit[sd.unit > 0]).argmax()) if np.any(sd.unit > 0) else 0
         true_bias = np.array([st.range_bias_m for st in scenario.sensors.tracking.stations])
         summary["terms"] = score_terms(est, sensors.errors.get("platform_imu", {}), unit, true_bias)

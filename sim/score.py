@@ -67,6 +67,12 @@ def score_strapdown(strapdown: StrapdownData, truth: Truth) -> dict:
     return out
 
 
+def residual_counts(res) -> dict:
+    """The ``residuals`` block of a run summary: rows offered, accepted, rejected by reason."""
+    return {"offered": int(len(res.t)), "accepted": int(res.accepted.sum()),
+            "rejected": {r: int(np.sum(res.reason == r)) for r in sorted(set(res.reason) - {""})}}
+
+
 CHI2_3_99_73 = float(chi2.ppf(0.9973, 3))
 """χ²(3) 99.73 % point (the 3σ ellipsoid of a 3-vector), ≈ 14.16."""
 
