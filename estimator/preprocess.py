@@ -69,6 +69,12 @@ class PreprocessOptions(BaseModel):
     smoothing: Literal["interpolate", "adaptive", "gcv"] = Field(
         "interpolate", description="interpolate: the paper's cubic splines; adaptive: "
         "locally adaptive smoothing spline from the noise levels below; gcv: one global λ per channel")
+    lever_arm: Literal["apply", "ignore"] = Field(
+        "apply", description="apply: transfer the output to the CG with each unit's lever_arm_m "
+        "(f_cg = f_r − ω̇×r − ω×(ω×r)); ignore: output at the platform's location")
+    velocity_latency: Literal["apply", "ignore"] = Field(
+        "apply", description="apply: fit the velocity spline on t − velocity_latency_s (the times "
+        "the samples were taken); ignore: on the time tags")
     rate_hz: float = Field(50.0, gt=0, le=10000, description="output rate on a grid aligned to t = 0")
     t_start_s: float | None = Field(None, description="first output time (default: first knot)")
     t_end_s: float | None = Field(None, description="last output time (default: last knot)")
@@ -186,6 +192,29 @@ def _right_jacobian_apply(theta: np.ndarray, theta_dot: np.ndarray, coeffs=None)
     return out
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a × b for (N, 3) arrays (b may be (3,))."""
+    ax, ay, az = a.T
+    bx, by, bz = b.T
+    return np.column_stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx])
+
+
+def _euler_body_rate(ang: np.ndarray, rate: np.ndarray) -> np.ndarray:
+    """Eq. 3: body rates from 3-2-1 angles (ψ, θ, φ) and their rates."""
+    psi_d, th_d, ph_d = rate.T
+    th, ph = ang[:, 1], ang[:, 2]
+    return np.column_stack([ph_d - psi_d * np.sin(th),
+                            th_d * np.cos(ph) + psi_d * np.sin(ph) * np.cos(th),
+                            psi_d * np.cos(ph) * np.cos(th) - th_d * np.sin(ph)])
+
+
+def lever_arm_acceleration(w: np.ndarray, w_dot: np.ndarray, r) -> np.ndarray:
+    """ω̇×r + ω×(ω×r) (N, 3): what a sensor at r (body axes from the CG) senses beyond f_cg."""
+    w = np.asarray(w, float)
+    r = np.asarray(r, float)
+    return _cross(np.asarray(w_dot, float), r) + _cross(w, _cross(w, r))
+
+
 @njit(cache=True)
 def _spline_attitude(t, knots, q_knots, c0, c1, c2, c3):
     """q_k ⊗ exp(θ(t)), θ = ((c0·h + c1)·h + c2)·h + c3 on the knot interval k of t."""
@@ -232,20 +261,46 @@ class PlatformFit:
         sigma_a = np.hypot(options.resolver_quantum_arcsec / np.sqrt(12.0),
                            options.resolver_noise_arcsec) * ARCSEC
         mode = options.smoothing
-        self.v_knots = self._smooth(t, v_p, sigma_v)
-        self.velocity = CubicSpline(t, self.v_knots)
+        self.lever_arm = (np.asarray(data.lever_arm_m, float) if options.lever_arm == "apply"
+                          else np.zeros(3))
+        self.latency_s = float(data.velocity_latency_s) if options.velocity_latency == "apply" else 0.0
         self.max_pitch_deg = float(np.degrees(np.max(np.abs(r_pb.as_euler("ZYX")[:, 1]))))
         if options.attitude_path == "rotation":
             if mode != "interpolate":
                 r_pb = self._smooth_rotations(t, r_pb, sigma_a)
             self.attitude = RotationSpline(t, r_pb)
-            self._fast = (all(hasattr(self.attitude, a) for a in ("interpolator", "rotations", "times"))
-                          and np.array_equal(self.attitude.times, self.velocity.x))
+            self._fast = all(hasattr(self.attitude, a) for a in ("interpolator", "rotations", "times"))
         else:
             ang = r_pb.as_euler("ZYX")
             ang[:, 0] = np.unwrap(ang[:, 0])
             ang[:, 2] = np.unwrap(ang[:, 2])
             self.attitude = CubicSpline(t, self._smooth(t, ang, sigma_a))
+        t_v = t - self.latency_s                   # when the velocity samples were taken
+        if np.any(self.lever_arm != 0.0):
+            v_p = v_p - self.lever_arm_velocity(t_v)
+        self.v_knots = self._smooth(t_v, v_p, sigma_v)
+        self.velocity = CubicSpline(t_v, self.v_knots)
+        self._shared = (options.attitude_path == "rotation" and self._fast
+                        and np.array_equal(self.attitude.times, self.velocity.x))
+
+    def body_rate(self, t) -> np.ndarray:
+        """ω_b/P (body axes) of the fitted attitude at t (clipped to the knot span)."""
+        t = np.clip(np.asarray(t, float), *self.span)
+        if self.options.attitude_path == "rotation":
+            return self.attitude(t, 1)
+        return _euler_body_rate(self.attitude(t), self.attitude(t, 1))
+
+    def lever_arm_velocity(self, t) -> np.ndarray:
+        """C_P_b·(ω×r), platform axes: what the platform at r accumulates beyond the CG.
+
+        Rigid body: V_r = V_cg + C_M50_b·(ω×r), whose derivative is the accelerometers'
+        f_r = f_cg + ω̇×r + ω×(ω×r). Subtracting it at the velocity knots (ω from this fit's
+        own attitude spline at the sample times) before the velocity spline makes its
+        derivative the CG's specific force; the truncation is that of V_cg, smooth, not of
+        the ω̇×r corners a 1 Hz spline of ω̇ would have to follow. The platform drift
+        (~1e-7 rad/s) is neglected in ω here."""
+        t = np.asarray(t, float)
+        return self.attitude_at(np.clip(t, *self.span)).apply(_cross(self.body_rate(t), self.lever_arm))
 
     def _smooth(self, t, y, sigma):
         mode = self.options.smoothing
@@ -314,9 +369,10 @@ class PlatformFit:
     def _rotation_rates(self, t):
         """(ω_b/P in body axes, f_P, function mapping platform vectors to body) at t.
 
-        The fast path evaluates the RotationSpline's and the velocity spline's piecewise
-        cubics (they share the knots) with one interval search; the fallback uses the
-        public RotationSpline API (the tests check that both agree)."""
+        The fast path evaluates the RotationSpline's piecewise cubics, and the velocity
+        spline's when they share the knots (no latency), with one interval search; the
+        fallback uses the public RotationSpline API (the tests check that both agree).
+        """
         s = self.attitude
         if not self._fast:
             r = s(t)
@@ -324,10 +380,15 @@ class PlatformFit:
         knots = s.times
         idx = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, len(knots) - 2)
         h = (t - knots[idx])[:, None]
-        c0, c1, c2, c3, v0, v1, v2 = (np.take(c, idx, axis=0) for c in self._coefficients())
+        coef = self._coefficients()
+        c0, c1, c2, c3 = (np.take(c, idx, axis=0) for c in coef[:4])
+        if self._shared:
+            v0, v1, v2 = (np.take(c, idx, axis=0) for c in coef[4:])
+            f_p = (3.0 * v0 * h + 2.0 * v1) * h + v2
+        else:
+            f_p = self.velocity(t, 1)
         theta = ((c0 * h + c1) * h + c2) * h + c3
         theta_dot = (3.0 * c0 * h + 2.0 * c1) * h + c2
-        f_p = (3.0 * v0 * h + 2.0 * v1) * h + v2
         a2 = np.einsum("ij,ij->i", theta, theta)
         w = _right_jacobian_apply(theta, theta_dot, _rotvec_coefficients(a2))
         r_k = s.rotations[idx]
@@ -335,32 +396,25 @@ class PlatformFit:
 
     def _coefficients(self) -> list[np.ndarray]:
         """Per knot interval, contiguous (n−1, 3) arrays: the attitude's 4 cubic coefficients
-        (RotationSpline's rotation-vector PPoly), then the velocity's first 3."""
+        (RotationSpline's rotation-vector PPoly), then the velocity's first 3 if it shares the knots."""
         if getattr(self, "_coef", None) is None:
-            self._coef = [np.ascontiguousarray(c) for c in
-                          (*self.attitude.interpolator.c, *self.velocity.c[:3])]
+            vel = self.velocity.c[:3] if self._shared else ()
+            self._coef = [np.ascontiguousarray(c) for c in (*self.attitude.interpolator.c, *vel)]
         return self._coef
 
     def _euler_rates(self, t):
         """Eq. 3 with C_P_b = from_euler('ZYX', [ψ, θ, φ])."""
         ang = self.attitude(t)
-        rate = self.attitude(t, 1)
-        psi_d, th_d, ph_d = rate.T
-        th, ph = ang[:, 1], ang[:, 2]
-        p = ph_d - psi_d * np.sin(th)
-        q = th_d * np.cos(ph) + psi_d * np.sin(ph) * np.cos(th)
-        r = psi_d * np.cos(ph) * np.cos(th) - th_d * np.sin(ph)
-        rot = Rotation.from_euler("ZYX", ang)
-        return np.column_stack([p, q, r]), self.velocity(t, 1), lambda x: rot.apply(x, inverse=True)
+        return _euler_body_rate(ang, self.attitude(t, 1)), self.velocity(t, 1), \
+            lambda x, rot=Rotation.from_euler("ZYX", ang): rot.apply(x, inverse=True)
 
     def evaluate(self, t: np.ndarray, corrections: Corrections | None = None) -> StrapdownData:
-        """Strapdown data at ``t`` (inside the knot span), with corrections (eqs. 4–5)."""
+        """Strapdown data at ``t`` (inside the knot span), with corrections (eqs. 4–5); the
+        specific force is the CG's when the fit transferred the velocities (``lever_arm``)."""
         t = np.asarray(t, float)
         corrections = corrections or Corrections()
-        if self.options.attitude_path == "rotation":
-            w, f_p, to_body = self._rotation_rates(t)
-        else:
-            w, f_p, to_body = self._euler_rates(t)
+        rates = self._rotation_rates if self.options.attitude_path == "rotation" else self._euler_rates
+        w, f_p, to_body = rates(t)
         if np.any(corrections.accel_bias != 0) or np.any(corrections.accel_scale != 0):
             f_p = corrections.correct_accel(f_p)
         f_b = to_body(f_p)
