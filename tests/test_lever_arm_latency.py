@@ -1,0 +1,152 @@
+"""Preprocessor: lever-arm transfer to the CG and the known velocity latency (issue 10).
+
+References independent of the preprocessor: the JSBSim truth (rates and specific force at
+the CG) and records built here from it — a platform at r accumulates
+V_r = V_cg + C_M50_b·(ω×r) (rigid body, ω the truth's inertial body rate), and a velocity
+sample tagged t taken at t − L is the platform simulator run on the truth shifted by L.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation, RotationSpline
+
+from estimator.preprocess import PreprocessOptions, preprocess
+from estimator.records import PlatformData
+from synthetic_imu import make_platform
+from test_preprocess import ALL_OFF, DPS, MG, _err, _grid, _imu, quiet
+
+NAVBASE = np.array([16.0, 0.0, -1.0])       # forward navigation base, body axes from the CG, m
+START = 455.0                               # the truth starts with an ω̇ step (JSBSim trim → FCS)
+
+
+def rms(x, m=slice(None)):
+    return float(np.sqrt(np.mean(np.asarray(x)[m] ** 2)))
+
+
+def at_lever_arm(truth, rec: PlatformData, r) -> PlatformData:
+    """``rec`` (a platform at the CG) moved to r: the actual platform P' accumulates
+    C_P'_b(ω×r) more (rigid body), labelled M50 through the nominal matrix like the rest;
+    C_P'_b from the record's own (error-free) gimbal attitude, ω from the truth."""
+    k = np.searchsorted(truth.t, rec.t)
+    assert np.allclose(truth.t[k], rec.t, atol=1e-9, rtol=0)
+    d_p = Rotation.from_quat(rec.q_body_platform, scalar_first=True).inv().apply(np.cross(truth.w_body[k], r))
+    d = d_p @ np.asarray(rec.C_platform_m50)                       # C_P_M50ᵀ · d_P'
+    return dataclasses.replace(rec, v_m50=rec.v_m50 + d - d[0], lever_arm_m=np.asarray(r, float))
+
+
+def with_latency(truth, latency_s: float, **settings) -> list[PlatformData]:
+    """Records whose velocity tagged t was taken at t − latency (attitude at t)."""
+    base = _imu(truth, **settings)
+    late = _imu(dataclasses.replace(truth, t=truth.t + latency_s), **settings)
+    out = []
+    for a, b in zip(base, late):
+        ta, tb = np.round(a.t, 6), np.round(b.t, 6)
+        ia, ib = np.flatnonzero(np.isin(ta, tb)), np.flatnonzero(np.isin(tb, ta))
+        out.append(PlatformData(unit=a.unit, t=a.t[ia], v_m50=b.v_m50[ib], q_body_platform=a.q_body_platform[ia],
+                                valid=a.valid[ia] & b.valid[ib], C_platform_m50=a.C_platform_m50,
+                                velocity_latency_s=latency_s))
+    return out
+
+
+@pytest.fixture(scope="module")
+def sts1(sts1_truth):
+    _, truth = sts1_truth
+    return truth, _imu(truth, **ALL_OFF)[1], _imu(truth)[1]
+
+
+def _run(truth, rec, t, **options):
+    return _err(truth, quiet(platforms=rec, options=PreprocessOptions(selection="fixed", **options),
+                             t=t).strapdown)
+
+
+def test_sts1_lever_arm_transfer(sts1):
+    truth, off, table1 = sts1
+    t = _grid(truth, [off])
+    late = t > START
+    figures = {}
+    for name, rec in (("errors off", off), ("Table 1", table1)):
+        ew0, ef0 = _run(truth, rec, t)
+        moved = at_lever_arm(truth, rec, NAVBASE)
+        ew, ef = _run(truth, moved, t)
+        ewi, efi = _run(truth, moved, t, lever_arm="ignore")
+        figures[name] = (rms(ef0), rms(ef), rms(efi), rms(ef0, late), rms(ef, late))
+        print(f"\n{name}: accel rms no lever arm {rms(ef0):.4f} mg, at {NAVBASE} m apply {rms(ef):.4f} "
+              f"(from {START:.0f} s: {rms(ef0, late):.4f} → {rms(ef, late):.4f}), ignore {rms(efi):.3f} mg "
+              f"max {np.abs(efi).max():.2f}; rate rms {rms(ew0):.2e} °/s either way")
+        assert np.array_equal(ew, ew0) and np.array_equal(ewi, ew0)     # the transfer touches f only
+        assert 1.0 <= rms(efi) <= 2.4                                    # the lever-arm term, 1.2 mg
+    f0, f, fi, f0_late, f_late = figures["errors off"]
+    # the transfer's own error: ω truncation at the knots (5e-4 °/s rms) × 16 m, and the
+    # truth's initial ω̇ step (0.056 °/s rate error at the first knot × 16 m = 1.6 cm/s)
+    assert f <= 0.06 and f_late <= 1.6 * f0_late
+    f0, f, *_ = figures["Table 1"]
+    assert f <= 1.2 * f0
+
+
+def test_sts1_lever_arm_velocity_against_truth(sts1):
+    """The fit's C_P_b(ω×r) at the knots against the truth's, in platform axes."""
+    truth, off, _ = sts1
+    fit = quiet(platforms=at_lever_arm(truth, off, NAVBASE), options=PreprocessOptions(selection="fixed")).fits[2]
+    tk = fit.t_knots
+    k = np.searchsorted(truth.t, tk)
+    C_P_b = Rotation.from_matrix(off.C_platform_m50) * Rotation.from_quat(truth.q_m50_body[k], scalar_first=True)
+    ref = C_P_b.apply(np.cross(truth.w_body[k], NAVBASE))
+    err = fit.lever_arm_velocity(tk) - ref
+    late = tk > START
+    print(f"\nlever-arm velocity at the knots: rms {rms(err, late) * 1e3:.3f} mm/s from {START:.0f} s, "
+          f"max {np.abs(err).max() * 1e3:.2f} mm/s (signal rms {rms(ref) * 1e3:.0f} mm/s)")
+    assert rms(err, late) <= 1.5e-4 and np.abs(err).max() <= 0.02
+
+
+def test_sts1_known_latency(sts1_truth, sts1):
+    _, truth = sts1_truth
+    for name, settings in (("errors off", ALL_OFF), ("Table 1", {})):
+        ref = _imu(truth, **settings)[1]
+        late = with_latency(truth, 0.020, **settings)[1]
+        t = _grid(truth, [late])
+        _, ef0 = _run(truth, ref, t)
+        _, ef = _run(truth, late, t)
+        _, efi = _run(truth, late, t, velocity_latency="ignore")
+        print(f"\n{name}: accel rms no latency {rms(ef0):.4f} mg, 20 ms corrected {rms(ef):.4f}, "
+              f"ignored {rms(efi):.3f} (max {np.abs(efi).max():.2f})")
+        assert rms(ef) <= 1.2 * rms(ef0)
+        if name == "errors off":
+            assert 0.15 <= rms(efi) <= 0.5
+
+
+def test_sts1_misalignment_independence_with_lever_arm_and_latency(sts1_truth):
+    _, truth = sts1_truth
+
+    def record(eps_arcsec):
+        settings = dict(ALL_OFF, units=1, fixed={"misalignment_arcsec": eps_arcsec})
+        return at_lever_arm(truth, with_latency(truth, 0.020, **settings)[0], NAVBASE)
+
+    ref_rec = record([0.0, 0.0, 0.0])
+    t = _grid(truth, [ref_rec])[::4]
+    opts = PreprocessOptions(selection="fixed", unit=1)
+    ref = preprocess(ref_rec, opts, t=t).strapdown
+    for eps, axis in ((0.1, [0.6, -0.64, 0.48]), (10.0, [-0.2, 0.3, 0.93])):
+        axis = np.asarray(axis) / np.linalg.norm(axis)
+        sd = preprocess(record(list(eps * 3600.0 * axis)), opts, t=t).strapdown
+        df = np.abs(sd.f_body - ref.f_body).max() / MG
+        dw = np.abs(sd.w_body - ref.w_body).max() / DPS
+        print(f"\nε0 = {eps}° with lever arm and 20 ms latency: max |misaligned − aligned| {df:.1e} mg, {dw:.1e} °/s")
+        assert df <= 1e-6 and dw <= 1e-9
+
+
+def test_latency_fast_path_matches_public_api():
+    """With a latency the velocity spline has its own knots: the fast path's f_P and ω
+    equal the velocity spline's derivative and RotationSpline's rate."""
+    syn = make_platform(velocity_quantum=0.01, angle_quantum_arcsec=20.0, angle_noise_arcsec=12.0)
+    p = dataclasses.replace(syn.platform, velocity_latency_s=0.02, lever_arm_m=NAVBASE)
+    fit = preprocess(p).fits[2]
+    assert fit._fast and not fit._shared
+    assert np.allclose(fit.velocity.x, fit.t_knots - 0.02, rtol=0, atol=1e-12)
+    t = np.linspace(0.0, 300.0, 5555)
+    w, f_p, _ = fit._rotation_rates(t)
+    assert np.abs(w - RotationSpline(fit.t_knots, fit.attitude.rotations)(t, 1)).max() < 1e-12
+    assert np.abs(f_p - fit.velocity(t, 1)).max() < 1e-12
