@@ -102,7 +102,7 @@ def correct(acip: AcipData, calibration: AcipCalibration) -> AcipData:
     """Remove the known bias, scale factor and misalignment from ACIP data (paper eqs. 1–2)."""
     _check(acip)
     return AcipData(t=np.array(acip.t, float), w_body=calibration.rate.correct(acip.w_body),
-                    f_body=calibration.accel.correct(acip.f_body))
+                    f_body=calibration.accel.correct(acip.f_body), lever_arm_m=acip.lever_arm_m)
 
 
 def sample_rate_hz(t: np.ndarray, tolerance: float = 1e-3) -> float:
@@ -137,7 +137,8 @@ def thin(acip: AcipData, rate_hz: float = 50.0, method: str = "polyphase") -> Ac
     if method == "nearest":
         n_out = int(np.floor((t[-1] - t[0]) * rate_hz + 1e-9)) + 1
         idx = np.unique(np.rint(np.arange(n_out) * fs / rate_hz).astype(int).clip(0, len(t) - 1))
-        return AcipData(t=t[idx], w_body=np.asarray(acip.w_body)[idx], f_body=np.asarray(acip.f_body)[idx])
+        return AcipData(t=t[idx], w_body=np.asarray(acip.w_body)[idx], f_body=np.asarray(acip.f_body)[idx],
+                        lever_arm_m=acip.lever_arm_m)
     if method != "polyphase":
         raise InputError(f"acip thinning: unknown method {method!r} (polyphase, nearest)")
     ratio = Fraction(rate_hz / fs).limit_denominator(1000)
@@ -146,15 +147,84 @@ def thin(acip: AcipData, rate_hz: float = 50.0, method: str = "polyphase") -> Ac
     out = resample_poly(data, up, down, axis=0, padtype="line")
     t_out = t[0] + np.arange(len(out)) * down / (up * fs)
     keep = t_out <= t[-1] + 1e-9
-    return AcipData(t=t_out[keep], w_body=out[keep, :3], f_body=out[keep, 3:])
+    return AcipData(t=t_out[keep], w_body=out[keep, :3], f_body=out[keep, 3:], lever_arm_m=acip.lever_arm_m)
+
+
+@dataclass
+class ClockOffset:
+    """ACIP time tag minus IMU time of the same instant (s): the ACIP sample tagged τ was
+    taken at IMU time τ − offset_s. ``sigma_s``: formal 1σ of the estimate (white-residual
+    least squares; optimistic for the coloured residuals of structural modes), NaN if given."""
+
+    offset_s: float
+    sigma_s: float = float("nan")
+    estimated: bool = False
+
+
+def estimate_clock_offset(strapdown: StrapdownData, acip: AcipData, *, search_s: float = 1.0,
+                          iterations: int = 3) -> ClockOffset:
+    """The ACIP clock's offset from the IMU's, from the body rates (both body axes).
+
+    Model: w_acip(τ) = (1 + k)∘w_imu(τ − δ) + b per axis (b, k absorb an uncalibrated
+    package). 1. Coarse: the discrete cross-correlation (``scipy.signal.correlate``) of
+    the de-meaned ACIP rates with the IMU rates interpolated to the ACIP tags (uniform),
+    summed over the axes, peak within ±``search_s``, refined to sub-sample by the parabola
+    through the peak and its neighbours. 2. Fine: Gauss–Newton least squares of δ, b, k
+    (Jacobian of δ: −(1 + k)∘ẇ_imu), so the reversals — where ẇ is large — carry the
+    estimate. Raises InputError when the rates hold too little dynamics to fix δ.
+    """
+    from scipy.signal import correlate, correlation_lags
+    finite = np.isfinite(strapdown.w_body).all(axis=1)
+    ts = np.asarray(strapdown.t, float)[finite]
+    spline = CubicSpline(ts, np.asarray(strapdown.w_body, float)[finite], axis=0)
+    t = np.asarray(acip.t, float)
+    sel = (t >= ts[0] + search_s) & (t <= ts[-1] - search_s)
+    if sel.sum() < 50:
+        raise InputError(f"acip clock offset: fewer than 50 ACIP samples inside the IMU span "
+                         f"[{ts[0]:.3f}, {ts[-1]:.3f}] s less the ±{search_s} s search")
+    t, y = t[sel], np.asarray(acip.w_body, float)[sel]
+    dt = float(np.median(np.diff(t)))
+    x = spline(t)
+    yc, xc = y - y.mean(axis=0), x - x.mean(axis=0)
+    c = sum(correlate(yc[:, k], xc[:, k], mode="full", method="fft") for k in range(3))
+    lags = correlation_lags(len(yc), len(xc), mode="full")
+    inside = np.abs(lags) * dt <= search_s
+    c, lags = c[inside], lags[inside]
+    i = int(np.clip(np.argmax(c), 1, len(c) - 2))
+    den = c[i - 1] - 2.0 * c[i] + c[i + 1]
+    delta = (lags[i] + (0.5 * (c[i - 1] - c[i + 1]) / den if den < 0 else 0.0)) * dt
+    n = len(t)
+    gain = np.ones(3)                               # 1 + k of the previous iteration
+    A = np.zeros((3 * n, 7))                        # unknowns [δ, b (3), k (3)], the axes stacked
+    r = np.empty(3 * n)
+    for _ in range(iterations):
+        xs, xd = spline(t - delta), spline(t - delta, 1)
+        for k in range(3):
+            rows = slice(k * n, (k + 1) * n)
+            A[rows, 0] = -gain[k] * xd[:, k]
+            A[rows, 1 + k] = 1.0
+            A[rows, 4 + k] = xs[:, k]
+            r[rows] = y[:, k] - gain[k] * xs[:, k]
+        sol, *_ = np.linalg.lstsq(A, r, rcond=None)
+        delta += sol[0]
+        gain = gain + sol[4:]
+    resid = r - A @ sol
+    cov = np.linalg.pinv(A.T @ A)[0, 0]
+    sigma = float(np.sqrt(resid @ resid / (3 * n - 7) * cov))
+    if not np.isfinite(sigma) or sigma > 0.1 * search_s or abs(delta) > search_s:
+        raise InputError(f"acip clock offset: not determined by the body rates (estimate "
+                         f"{delta * 1e3:.1f} ± {sigma * 1e3:.1f} ms within ±{search_s} s); give clock_offset_s")
+    return ClockOffset(offset_s=float(delta), sigma_s=sigma, estimated=True)
 
 
 @dataclass
 class AcipDifference:
     """IMU (equivalent strapdown) minus ACIP on the ACIP time tags (paper Fig. 6).
 
-    dw : (N, 3) rad/s, df : (N, 3) m/s². mean_*, std_* : (3,) μ and σ over the window,
-    excluding samples where the IMU data were bridging a gap (``in_gap``).
+    t : (N,) the ACIP samples' times on the IMU clock (tags − clock offset). dw : (N, 3)
+    rad/s, df : (N, 3) m/s², both at the CG. mean_*, std_* : (3,) μ and σ over the window,
+    excluding samples where the IMU data were bridging a gap (``in_gap``). clock : the
+    ACIP clock offset applied (estimated or given).
     """
 
     t: np.ndarray
@@ -165,39 +235,65 @@ class AcipDifference:
     std_w: np.ndarray
     mean_f: np.ndarray
     std_f: np.ndarray
+    clock: ClockOffset = field(default_factory=lambda: ClockOffset(0.0))
+
+    @property
+    def clock_offset_s(self) -> float:
+        return self.clock.offset_s
 
 
 def difference(strapdown: StrapdownData, acip: AcipData, window: tuple[float, float] | None = None,
                calibration: AcipCalibration | None = None, rate_hz: float | None = 50.0,
-               method: str = "polyphase") -> AcipDifference:
+               method: str = "polyphase", clock_offset_s: float | None = None,
+               clock_search_s: float = 1.0, lever_arm: bool = True) -> AcipDifference:
     """IMU-minus-ACIP differences with mean μ and σ over ``window`` (paper Fig. 6).
 
     The ACIP data are corrected with ``calibration`` (if given), thinned to ``rate_hz``
-    (None: keep the input rate), cut to ``window`` and to the span of the strapdown data;
-    the strapdown data (non-finite samples dropped) are interpolated to the ACIP time tags
-    with a cubic spline.
+    (None: keep the input rate), put on the IMU clock — ``clock_offset_s`` if given, else
+    :func:`estimate_clock_offset` (±``clock_search_s``) — cut to ``window`` (IMU time) and
+    to the span of the strapdown data, and moved to the CG (``lever_arm``, from
+    ``acip.lever_arm_m``): f_cg = f_r − ω̇×r − ω×(ω×r) with the IMU's ω and ω̇ (the
+    strapdown rates' cubic spline and its derivative). The IMU's, not the ACIP's own:
+    differentiating the ACIP rates amplifies its structural modes (0.04 °/s at 5–14 Hz is
+    1.3–4 °/s², i.e. 2–7 mg at 1 m) while the IMU's ω̇ is a smooth spline of a 1 Hz fit, and
+    the modes are not rigid-body motion a lever-arm formula could transfer anyway. The
+    strapdown data (non-finite samples dropped) are interpolated to the ACIP times with a
+    cubic spline.
     """
+    from estimator.preprocess import lever_arm_acceleration
     data = correct(acip, calibration) if calibration is not None else acip
     if rate_hz is not None:
         data = thin(data, rate_hz, method)
     finite = np.isfinite(strapdown.w_body).all(axis=1) & np.isfinite(strapdown.f_body).all(axis=1)
     if finite.sum() < 2:
         raise InputError("acip difference: fewer than 2 finite strapdown samples")
+    if clock_offset_s is None:
+        clock = estimate_clock_offset(strapdown, data, search_s=clock_search_s)
+    elif np.isfinite(clock_offset_s):
+        clock = ClockOffset(float(clock_offset_s))
+    else:
+        raise InputError(f"acip difference: clock_offset_s must be finite, got {clock_offset_s!r}")
+    t_acip = np.asarray(data.t, float) - clock.offset_s
     ts = np.asarray(strapdown.t, float)[finite]
     lo, hi = (ts[0], ts[-1]) if window is None else (max(window[0], ts[0]), min(window[1], ts[-1]))
-    sel = (data.t >= lo) & (data.t <= hi)
+    sel = (t_acip >= lo) & (t_acip <= hi)
     if sel.sum() < 2:
         raise InputError(f"acip difference: fewer than 2 ACIP samples in [{lo:.3f}, {hi:.3f}] s "
                          "within the strapdown data span")
-    t = data.t[sel]
-    w_imu = CubicSpline(ts, np.asarray(strapdown.w_body)[finite], axis=0)(t)
+    t = t_acip[sel]
+    w_spline = CubicSpline(ts, np.asarray(strapdown.w_body)[finite], axis=0)
+    w_imu = w_spline(t)
     f_imu = CubicSpline(ts, np.asarray(strapdown.f_body)[finite], axis=0)(t)
+    f_acip = data.f_body[sel]
+    r = np.asarray(data.lever_arm_m, float)
+    if lever_arm and np.any(r != 0.0):
+        f_acip = f_acip - lever_arm_acceleration(w_imu, w_spline(t, 1), r)
     gap_idx = np.clip(np.searchsorted(ts, t), 1, len(ts) - 1)
     in_gap = np.asarray(strapdown.in_gap, bool)[finite]
     in_gap = in_gap[gap_idx] | in_gap[gap_idx - 1]
     dw = w_imu - data.w_body[sel]
-    df = f_imu - data.f_body[sel]
+    df = f_imu - f_acip
     use = ~in_gap if (~in_gap).sum() >= 2 else np.ones(len(t), bool)
     return AcipDifference(t=t, dw=dw, df=df, in_gap=in_gap,
                           mean_w=dw[use].mean(axis=0), std_w=dw[use].std(axis=0, ddof=1),
-                          mean_f=df[use].mean(axis=0), std_f=df[use].std(axis=0, ddof=1))
+                          mean_f=df[use].mean(axis=0), std_f=df[use].std(axis=0, ddof=1), clock=clock)
