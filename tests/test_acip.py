@@ -21,7 +21,7 @@ from sim.truth import Truth
 OFF = dict(rate_bias_sigma_pct_fs=0.0, accel_bias_sigma_pct_fs=0.0, rate_scale_factor_sigma_ppm=0.0,
            accel_scale_factor_sigma_ppm=0.0, rate_misalignment_sigma_arcsec=0.0,
            accel_misalignment_sigma_arcsec=0.0, rate_noise_sigma_dps=0.0, accel_noise_sigma_mg=0.0,
-           modes=[])
+           modes=[], lever_arm_m=(0.0, 0.0, 0.0))
 
 
 def run(*args):
@@ -188,7 +188,7 @@ def test_saturation_clips_at_full_scale(truth):
 
 def test_known_calibration_removes_constant_errors(truth):
     s = AcipSettings(rate_noise_sigma_dps=0.0, accel_noise_sigma_mg=0.0, modes=[],
-                     rate_misalignment_sigma_arcsec=1000.0)
+                     rate_misalignment_sigma_arcsec=1000.0, lever_arm_m=(0.0, 0.0, 0.0))
     data, err = run(s, truth, None, seed())
     fixed = correct(data, calibration_from_errors(err))
     w, f = truth_at(truth, data.t)

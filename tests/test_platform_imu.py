@@ -24,7 +24,7 @@ DEG_H = np.pi / 180 / 3600
 OFF = dict(accel_bias_ug=0, accel_scale_factor_ppm=0, accel_noise_ug=0, velocity_quantum_cm_s=0,
            gyro_bias_deg_h=0, gyro_g_sensitive_deg_h_g=0, gyro_g2_sensitive_deg_h_g2=0,
            gyro_random_drift_deg_rt_h=0, misalignment_arcsec=0, resolver_quantum_arcsec=0,
-           resolver_noise_arcsec=0)
+           resolver_noise_arcsec=0, lever_arm_m=(0.0, 0.0, 0.0))
 MOTION = AnalyticMotion()
 SEED = np.random.SeedSequence(20240601)
 

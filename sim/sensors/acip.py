@@ -21,17 +21,20 @@ Shuttle entry; not from a Shuttle document): rate gyros ±10 °/s roll, ±5 °/s
 yaw; accelerometers ±1 g x, ±0.5 g y, ±3 g z. The 1 % bias is then 0.1/0.05/0.05 °/s
 and 10/5/30 mg.
 
-Lever arm: ignored — the package is taken to sense at the CG. For an offset r the
-accelerometers would see ω̇×r + ω×(ω×r): at 5 °/s and 2 °/s² with r = 1 m that is
-0.8 mg + 3.6 mg, below the 1 % bias of 10 mg, and it would need ω̇ from the (noisy)
-gyros to remove; a lever arm belongs in this module if a study needs it.
-Not modelled either: quantization of the PCM words, time-tag errors, g-sensitivity.
+Lever arm: the accelerometers sit at ``lever_arm_m`` = r (body axes from the CG; default
+:data:`LEVER_ARM_M`, an assumed mounting near the CG, not from a Shuttle document) and
+sense f + ω̇×r + ω×(ω×r), with ω and ω̇ the spline of the truth rates and its derivative
+(at 5 °/s and 2 °/s² with |r| = 1 m: 0.8 mg + 3.6 mg, below the 1 % bias of 10 mg).
+r is written as the ``lever_arm_m`` attribute of ``/acip`` (a known mounting).
+Not modelled: quantization of the PCM words, g-sensitivity.
 
 Errors drawn from the given SeedSequence in a fixed order (biases, scale factors,
 misalignments, noise, modes); every term zero → the interpolated truth exactly.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 from numba import njit
@@ -47,6 +50,9 @@ from sim.schema import StrictModel
 G0 = 9.80665
 ARCSEC = np.pi / (180.0 * 3600.0)
 NonNeg3 = tuple[NonNegativeFloat, NonNegativeFloat, NonNegativeFloat]
+LEVER_ARM_M = (0.5, 0.0, -0.5)
+"""Default ACIP position, body axes from the CG, m (assumed: on the mid-fuselage structure
+under the payload bay, 0.5 m ahead of and 0.5 m above the entry CG; body z is down)."""
 Pos3 = tuple[PositiveFloat, PositiveFloat, PositiveFloat]
 
 
@@ -68,6 +74,9 @@ class AcipSettings(StrictModel):
     rate_full_scale_dps: Pos3 = (10.0, 5.0, 5.0)
     accel_full_scale_g: Pos3 = (1.0, 0.5, 3.0)
     saturate: bool = True
+    lever_arm_m: tuple[float, float, float] = Field(
+        LEVER_ARM_M, description="accelerometer position in body axes from the CG, m "
+                                 "(default: assumed near the CG, 0.5 m ahead and 0.5 m above)")
     rate_bias_sigma_pct_fs: float = Field(1.0, ge=0.0)
     accel_bias_sigma_pct_fs: float = Field(1.0, ge=0.0)
     rate_scale_factor_sigma_ppm: float = Field(2000.0, ge=0.0)
@@ -183,9 +192,14 @@ def simulate(settings: AcipSettings, truth, frames, seed: np.random.SeedSequence
     n = int(np.floor((t_truth[-1] - t_truth[0]) / dt + 1e-9)) + 1
     t = t_truth[0] + dt * np.arange(n)
     # One spline through both triads (the same per-column arithmetic as two splines).
-    wf = CubicSpline(t_truth, np.concatenate([np.asarray(truth.w_body, float),
-                                              np.asarray(truth.f_body, float)], axis=1), axis=0)(t)
+    spline = CubicSpline(t_truth, np.concatenate([np.asarray(truth.w_body, float),
+                                                  np.asarray(truth.f_body, float)], axis=1), axis=0)
+    wf = spline(t)
     w, f = np.ascontiguousarray(wf[:, :3]), np.ascontiguousarray(wf[:, 3:])
+    r = np.asarray(settings.lever_arm_m, float)
+    if np.any(r != 0.0):                      # the accelerometers' point: + ω̇×r + ω×(ω×r)
+        w_dot = spline.derivative()(t)[:, :3]
+        f = np.ascontiguousarray(f + np.cross(w_dot, r) + np.cross(w, np.cross(w, r)))
 
     rng = np.random.default_rng(seed)
     cal = draw_calibration(settings, rng)
@@ -203,14 +217,15 @@ def simulate(settings: AcipSettings, truth, frames, seed: np.random.SeedSequence
                           modes, accel_rms, fs_f, settings.saturate)
     saturated = int(sat_w.sum() + sat_f.sum()) if settings.saturate else 0
 
-    data = AcipData(t=t, w_body=w_m, f_body=f_m)
+    data = AcipData(t=t, w_body=w_m, f_body=f_m, lever_arm_m=r)
     if settings.thin_to_hz is not None:
-        data = thin(data, settings.thin_to_hz)
+        data = replace(thin(data, settings.thin_to_hz), lever_arm_m=r)   # thin() drops the attribute
     errors = {
         "rate_bias": (cal.rate.bias, "rad/s"), "rate_scale_factor": (cal.rate.scale_factor, "1"),
         "rate_misalignment": (cal.rate.misalignment, "rad"),
         "accel_bias": (cal.accel.bias, "m/s^2"), "accel_scale_factor": (cal.accel.scale_factor, "1"),
         "accel_misalignment": (cal.accel.misalignment, "rad"),
         "saturated_samples": (np.int64(saturated), "1"),
+        "lever_arm_m": (r, "m"),
     }
     return data, errors

@@ -45,6 +45,15 @@ Choices where the paper is silent (DESIGN.md "map, not cage"):
   azimuth is ill-conditioned there, and their errors then act about the same axis).
 * The IMU case sits on the navigation base pitched ``navbase_pitch_deg`` nose-up about
   body y: ``C_b_case = R_y(navbase_pitch)``.
+* Lever arm: the accelerometers sit at ``lever_arm_m`` = r (body axes from the CG; default
+  :data:`LEVER_ARM_M`, the forward navigation base, 16 m ahead of and 1 m above the entry
+  CG) and sense f + ω̇×r + ω×(ω×r). Since d/dt[C_M50_b·(ω×r)] = C_M50_b·(ω̇×r + ω×(ω×r)),
+  the extra sensed velocity over a truth step is exactly the step's change of
+  D = C_M50_b·(ω×r) (with the truth's own ω and attitude: no ω̇ needed), added in P' axes
+  through the scale factor; the accumulated total at t is that of the CG plus
+  D(t) − D(t0). The drift's g-sensitivity uses the CG's f (the mg-level difference changes
+  it by < 1e-3 of its ~0.025 °/h/g). r is written as the ``lever_arm_m`` attribute of
+  ``/imu/N`` (a known mounting).
 * Default REFSMMAT (``refsmmat_euler_zyx_deg`` unset): an entry-aligned platform from the
   first truth sample — x along r, z along the orbit normal r × v, y = z × x (gimbal pitch
   ≈ 0 at entry interface; on sts1_nominal it reaches ~±82° during the banked turns).
@@ -95,6 +104,9 @@ TermName = Literal[tuple(TERMS)]
 
 Vec3 = tuple[float, float, float]
 PerUnit = Vec3 | list[Vec3]
+LEVER_ARM_M = (16.0, 0.0, -1.0)
+"""Default platform position, body axes from the CG: the Shuttle's navigation base is in the
+forward avionics bay, ~16–17 m ahead of the entry CG and ~1 m above it (body z is down)."""
 
 
 class _Section(StrictModel):
@@ -162,6 +174,10 @@ class PlatformImuSettings(_Section):
         None, description="nominal platform P relative to M50, intrinsic Z-Y-X angles "
                           "(C_M50_P = Rz·Ry·Rx); unset: entry-aligned from the first truth sample")
     navbase_pitch_deg: float = Field(10.6, ge=-90.0, le=90.0, description="IMU case nose-up on the nav base")
+    lever_arm_m: PerUnit = Field(
+        LEVER_ARM_M, description="platform (accelerometer) position in body axes from the CG, m: one "
+                                 "[x, y, z] for every unit or one per unit; default the forward "
+                                 "navigation base, 16 m ahead of and 1 m above the entry CG")
     # accelerometers
     accel_bias_ug: float | None = Field(None, ge=0.0, description="unset: Table 1 for the calibration")
     accel_scale_factor_ppm: float = Field(100.0, ge=0.0)
@@ -196,7 +212,14 @@ class PlatformImuSettings(_Section):
             value = getattr(self.fixed, name)
             if isinstance(value, list) and len(value) != self.units:
                 raise ValueError(f"fixed.{name}: {len(value)} vectors for {self.units} units")
+        if isinstance(self.lever_arm_m, list) and len(self.lever_arm_m) != self.units:
+            raise ValueError(f"lever_arm_m: {len(self.lever_arm_m)} vectors for {self.units} units")
         return self
+
+    def lever_arm(self, unit: int) -> np.ndarray:
+        """Unit ``unit``'s lever arm r (body axes from the CG), m."""
+        r = np.asarray(self.lever_arm_m, float)
+        return r[unit - 1] if r.ndim == 2 else r
 
     def sigma(self, term: str) -> float:
         """1σ of a constant term in its YAML unit (Table 1 bias columns when unset)."""
@@ -404,9 +427,14 @@ def _drift_pass(qs, theta, f_P, gb, g1, g2, arw, t, order):
 
 
 @njit(cache=True)
-def _final_pass(qs, theta, f_P, sf, ba, t, idx, order):
-    """At the samples ``idx`` (sorted): C_P_P' (scalar last), ∫f̃_P' dt and ∫f_P' dt."""
+def _final_pass(qs, theta, f_P, D_P, sf, ba, t, idx, order):
+    """At the samples ``idx`` (sorted): C_P_P' (scalar last), ∫f̃_P' dt and ∫f_P' dt.
+
+    ``D_P`` (N, 3): the lever-arm velocity C_P_M50·C_M50_b·(ω×r) on the grid, or (0, 3)
+    for none. Its step increment is the exact ∫(ω̇×r + ω×(ω×r)) dt of that step (the
+    module docstring), taken into P' axes at the step's end and scaled by (1 + s)."""
     n, m = f_P.shape[0], idx.shape[0]
+    lever = D_P.shape[0] > 0
     q_out = np.empty((m, 4))
     V = np.empty((m, 3))
     V_true = np.empty((m, 3))
@@ -420,6 +448,11 @@ def _final_pass(qs, theta, f_P, sf, ba, t, idx, order):
             break
         x, y, z, w = _platform_quat(qs, theta, i)
         f = _rotate(-x, -y, -z, w, f_P[i, 0], f_P[i, 1], f_P[i, 2], order)
+        if lever and i > 0:
+            dL = _rotate(-x, -y, -z, w, D_P[i, 0] - D_P[i - 1, 0], D_P[i, 1] - D_P[i - 1, 1],
+                         D_P[i, 2] - D_P[i - 1, 2], order)
+        else:
+            dL = (0.0, 0.0, 0.0)
         rs = i if sf.shape[0] > 1 else 0
         rb = i if ba.shape[0] > 1 else 0
         for k in range(3):
@@ -428,6 +461,9 @@ def _final_pass(qs, theta, f_P, sf, ba, t, idx, order):
                 dt = t[i] - t[i - 1]
                 term = dt * (fm + fm_prev[k]) / 2.0
                 term_true = dt * (f[k] + f_prev[k]) / 2.0
+                if lever:
+                    term = term + (1.0 + sf[rs, k]) * dL[k]
+                    term_true = term_true + dL[k]
                 S[k] = term if i == 1 else S[k] + term
                 S_true[k] = term_true if i == 1 else S_true[k] + term_true
             fm_prev[k] = fm
@@ -460,42 +496,83 @@ def _einsum_order(vectors: np.ndarray) -> int:
 
 
 class _Grid:
-    """What every unit shares: the integration grid, C_M50_b on it, f in M50 and P."""
+    """What every unit shares: the truth samples, C_M50_b on them (quaternions, scalar
+    last), f in nominal platform axes, ω, and the downlist tags."""
 
     def __init__(self, truth, settings: PlatformImuSettings, C_P_m50: Rotation):
-        self.t, self.q_m50_b, self.f_m50, self.idx = _grid(truth, settings.downlist_rate_hz)
-        f_P = C_P_m50.apply(self.f_m50)
+        self.t = np.asarray(truth.t, float)
+        self.q_wxyz = np.ascontiguousarray(truth.q_m50_body, float)
+        f_b = np.asarray(truth.f_body, float)
+        self.q_m50_b, f_m50, ok = _body_to_m50(self.q_wxyz, np.ascontiguousarray(f_b), _einsum_order(f_b))
+        if not ok:
+            raise ValueError("Found zero norm quaternions in `quat`.")
+        self.w = np.asarray(truth.w_body, float)
+        self.C_P_m50 = C_P_m50
+        f_P = C_P_m50.apply(f_m50)
         self.order = _einsum_order(f_P)           # the passes repeat apply() on f_P's layout
         self.f_P = np.ascontiguousarray(f_P)
+        self.tags = _Instants(self.t, _downlist_times(self.t, settings.downlist_rate_hz)).t
+        self._lever: dict[tuple, np.ndarray] = {}
 
-    def C_m50_b(self, rows) -> Rotation:
-        return Rotation(self.q_m50_b[rows], normalize=False)
+    def C_m50_b(self, at: "_Instants") -> Rotation:
+        """C_M50_b at the instants: the truth sample on one, a slerp between two otherwise."""
+        q = self.q_m50_b[at.nearest].copy()
+        if at.off.any():
+            i, h = at.left[at.off], at.h[at.off]
+            R0, R1 = Rotation(self.q_m50_b[i], normalize=False), Rotation(self.q_m50_b[i + 1], normalize=False)
+            q[at.off] = (R0 * Rotation.from_rotvec(h[:, None] * (R0.inv() * R1).as_rotvec())).as_quat()
+        return Rotation(q, normalize=False)
+
+    def lever_P(self, r: np.ndarray) -> np.ndarray:
+        """C_P_M50·C_M50_b·(ω×r) on the truth samples (cached per lever arm)."""
+        key = tuple(r)
+        if key not in self._lever:
+            wr = np.ascontiguousarray(np.cross(self.w, r))
+            self._lever[key] = self.C_P_m50.apply(_body_to_m50(self.q_wxyz, wr, self.order)[1])
+        return self._lever[key]
+
+    def sampled(self, instants: np.ndarray, r: np.ndarray):
+        """The unit's integration grid: the truth samples plus the sampling instants not on
+        one (f linear — the trapezoid's own interpolant —, C_M50_b by slerp, ω linear), and
+        each instant's grid index. Returns ``(t, f_P, D_P, idx, at)``."""
+        at = _Instants(self.t, instants)
+        extra, pos = np.unique(at.t[at.off], return_index=True)
+        lever = np.any(r != 0.0)
+        D = self.lever_P(r) if lever else np.zeros((0, 3))
+        if len(extra) == 0:
+            return self.t, self.f_P, D, at.nearest, at
+        i, h = at.left[at.off][pos], at.h[at.off][pos]
+        where = i + 1
+        tg = np.insert(self.t, where, extra)
+        f_P = np.insert(self.f_P, where, self.f_P[i] + h[:, None] * (self.f_P[i + 1] - self.f_P[i]), axis=0)
+        if lever:
+            sub = _Instants(self.t, extra)
+            w = self.w[i] + h[:, None] * (self.w[i + 1] - self.w[i])
+            D_extra = self.C_P_m50.apply(self.C_m50_b(sub).apply(np.cross(w, r)))
+            D = np.insert(D, where, D_extra, axis=0)
+        return tg, np.ascontiguousarray(f_P), np.ascontiguousarray(D), np.searchsorted(tg, at.t), at
 
 
-def _grid(truth, rate: float):
-    """Integration grid (truth samples plus any downlist time not on one), C_M50_b on it
-    (quaternions, scalar last), f in M50 and the downlist indices."""
-    t = np.asarray(truth.t, float)
-    q = np.ascontiguousarray(truth.q_m50_body, float)
-    f_b = np.asarray(truth.f_body, float)
-    q_m50_b, f_m50, ok = _body_to_m50(q, np.ascontiguousarray(f_b), _einsum_order(f_b))
-    if not ok:
-        raise ValueError("Found zero norm quaternions in `quat`.")
-    td = _downlist_times(t, rate)
-    j = np.clip(np.searchsorted(t, td), 1, len(t) - 1)
-    j = np.where(np.abs(t[j - 1] - td) <= np.abs(t[j] - td), j - 1, j)
-    on = np.abs(t[j] - td) <= 1e-6
-    if on.all():
-        return t, q_m50_b, f_m50, j
-    C_m50_b = Rotation(q_m50_b, normalize=False)
-    extra = td[~on]
-    tg = np.concatenate([t, extra])
-    order = np.argsort(tg, kind="stable")
-    f_extra = np.column_stack([np.interp(extra, t, f_m50[:, k]) for k in range(3)])
-    quats = np.concatenate([C_m50_b.as_quat(), Slerp(t, C_m50_b)(extra).as_quat()])
-    tg, f_all, C_all = tg[order], np.concatenate([f_m50, f_extra])[order], Rotation.from_quat(quats[order])
-    return (tg, np.ascontiguousarray(C_all.as_quat()), np.ascontiguousarray(f_all),
-            np.searchsorted(tg, np.where(on, t[j], td)))
+def _subset(at: "_Instants", rows) -> "_Instants":
+    out = _Instants.__new__(_Instants)
+    for name in ("off", "t", "nearest", "left", "h"):
+        setattr(out, name, getattr(at, name)[rows])
+    return out
+
+
+class _Instants:
+    """Sampling instants on the truth grid: snapped to a truth sample within 1 µs
+    (``nearest``, ``off`` False) or between ``left`` and ``left + 1`` at fraction ``h``."""
+
+    def __init__(self, t: np.ndarray, instants: np.ndarray):
+        instants = np.asarray(instants, float)
+        j = np.clip(np.searchsorted(t, instants), 1, len(t) - 1)
+        j = np.where(np.abs(t[j - 1] - instants) <= np.abs(t[j] - instants), j - 1, j)
+        self.off = np.abs(t[j] - instants) > 1e-6
+        self.t = np.where(self.off, instants, t[j])
+        self.nearest = j
+        self.left = np.clip(np.searchsorted(t, self.t, side="right") - 1, 0, len(t) - 2)
+        self.h = (self.t - t[self.left]) / (t[self.left + 1] - t[self.left])
 
 
 def _check_truth(truth) -> None:
@@ -541,7 +618,12 @@ def simulate_unit(settings: PlatformImuSettings, truth, unit: int, seed: np.rand
 
 def _simulate_unit(settings: PlatformImuSettings, grid: _Grid, unit: int,
                    seed: np.random.SeedSequence, C_P_m50: Rotation) -> tuple[PlatformData, dict]:
-    tg, idx, f_P = grid.t, grid.idx, grid.f_P
+    r = settings.lever_arm(unit)
+    tags = grid.tags
+    t_vel, t_att = tags, tags                       # sampling instants of the two samples
+    tg, f_P, D_P, at_idx, at = grid.sampled(np.concatenate([t_vel, t_att]), r)
+    m = len(tags)
+    iv, ia = at_idx[:m], at_idx[m:]
     n = len(tg)
     dt = np.diff(tg)
     drawn = draw_terms(settings, unit, seed)
@@ -563,10 +645,16 @@ def _simulate_unit(settings: PlatformImuSettings, grid: _Grid, unit: int,
                             term["gyro_g_sensitive_deg_h_g"], term["gyro_g2_sensitive_deg_h_g2"],
                             arw, tg, order)
 
-    # Accelerometers on P' and the non-destructive accumulator (on the grid, at idx).
-    q_Pp, V, V_true = _final_pass(q_static, theta, f_P, term["accel_scale_factor_ppm"],
-                                  term["accel_bias_ug"], tg, np.ascontiguousarray(idx, np.int64), order)
-    C_P_Pp = Rotation(q_Pp, normalize=False)                    # at the downlist samples
+    # Accelerometers on P' and the non-destructive accumulator (on the grid, at iv; P' at ia).
+    both = np.concatenate([iv, ia])
+    sort = np.argsort(both, kind="stable")
+    q_s, V_s, Vt_s = _final_pass(q_static, theta, f_P, D_P, term["accel_scale_factor_ppm"],
+                                 term["accel_bias_ug"], tg, np.ascontiguousarray(both[sort], np.int64), order)
+    unsort = np.empty_like(sort)
+    unsort[sort] = np.arange(len(sort))
+    V, V_true = V_s[unsort[:m]], Vt_s[unsort[:m]]
+    C_P_Pp = Rotation(q_s[unsort[m:]], normalize=False)         # at the attitude instants
+    idx = iv
     if settings.accel_noise_ug > 0.0:
         sig = settings.accel_noise_ug * 1e-6 * G0 * np.sqrt(1.0 * dt)       # VRW, τ = 1 s
         inc = sig[:, None] * _child(seed, unit, 1).standard_normal((n - 1, 3))
@@ -580,7 +668,8 @@ def _simulate_unit(settings: PlatformImuSettings, grid: _Grid, unit: int,
 
     # Resolvers: case attitude relative to P', quantized, noisy; quaternion rebuilt.
     C_b_case = C_body_case(settings.navbase_pitch_deg)
-    C_case_Pp = C_b_case.inv() * grid.C_m50_b(idx).inv() * C_P_m50.inv() * C_P_Pp
+    C_att = grid.C_m50_b(_subset(at, slice(m, None)))
+    C_case_Pp = C_b_case.inv() * C_att.inv() * C_P_m50.inv() * C_P_Pp
     angles = gimbal_angles(C_case_Pp)
     rq = settings.resolver_quantum_arcsec * ARCSEC
     if rq > 0.0:
@@ -592,7 +681,7 @@ def _simulate_unit(settings: PlatformImuSettings, grid: _Grid, unit: int,
     flips = np.cumprod(np.where(np.sum(q[1:] * q[:-1], axis=1) < 0.0, -1.0, 1.0))
     q[1:] *= flips[:, None]
 
-    t_out = tg[idx]
+    t_out = tags
     valid = _valid(settings, unit, t_out, seed)
     v_m50[~valid] = np.nan
     q[~valid] = np.nan
@@ -601,8 +690,9 @@ def _simulate_unit(settings: PlatformImuSettings, grid: _Grid, unit: int,
     errors[f"{unit}/t"] = (t_out, "s")
     errors[f"{unit}/epsilon_arcsec"] = (C_P_Pp.as_rotvec() / ARCSEC, "arcsec")
     errors[f"{unit}/velocity_error_m_s"] = (V - V_true, "m/s")
+    errors[f"{unit}/lever_arm_m"] = (r, "m")
     record = PlatformData(unit=unit, t=t_out, v_m50=v_m50, q_body_platform=q, valid=valid,
-                          C_platform_m50=C_P_m50.as_matrix())
+                          C_platform_m50=C_P_m50.as_matrix(), lever_arm_m=r)
     return record, errors
 
 
