@@ -20,6 +20,7 @@ from synthetic_imu import make_platform
 from test_preprocess import ALL_OFF, DPS, MG, _err, _grid, _imu, quiet
 
 NAVBASE = np.array([16.0, 0.0, -1.0])       # forward navigation base, body axes from the CG, m
+AT_CG = dict(lever_arm_m=[0.0, 0.0, 0.0])
 START = 455.0                               # the truth starts with an ω̇ step (JSBSim trim → FCS)
 
 
@@ -54,8 +55,11 @@ def with_latency(truth, latency_s: float, **settings) -> list[PlatformData]:
 
 @pytest.fixture(scope="module")
 def sts1(sts1_truth):
+    """Unit 2 at the CG, errors off and Table 1; and the same from the sensor simulator at
+    its default lever arm (the forward navigation base)."""
     _, truth = sts1_truth
-    return truth, _imu(truth, **ALL_OFF)[1], _imu(truth)[1]
+    return (truth, _imu(truth, **ALL_OFF, **AT_CG)[1], _imu(truth, **AT_CG)[1],
+            _imu(truth, **ALL_OFF)[1], _imu(truth)[1])
 
 
 def _run(truth, rec, t, **options):
@@ -64,21 +68,27 @@ def _run(truth, rec, t, **options):
 
 
 def test_sts1_lever_arm_transfer(sts1):
-    truth, off, table1 = sts1
+    """The sensors' default lever arm, transferred: errors-off and Table 1 figures against
+    the same records at the CG; the records built here from the truth agree with the
+    sensor simulator's."""
+    truth, off, table1, off_nav, table1_nav = sts1
+    assert np.allclose(off_nav.lever_arm_m, NAVBASE)
     t = _grid(truth, [off])
     late = t > START
     figures = {}
-    for name, rec in (("errors off", off), ("Table 1", table1)):
+    for name, rec, nav in (("errors off", off, off_nav), ("Table 1", table1, table1_nav)):
         ew0, ef0 = _run(truth, rec, t)
-        moved = at_lever_arm(truth, rec, NAVBASE)
-        ew, ef = _run(truth, moved, t)
-        ewi, efi = _run(truth, moved, t, lever_arm="ignore")
+        ew, ef = _run(truth, nav, t)
+        ewi, efi = _run(truth, nav, t, lever_arm="ignore")
+        _, efb = _run(truth, at_lever_arm(truth, rec, NAVBASE), t)
         figures[name] = (rms(ef0), rms(ef), rms(efi), rms(ef0, late), rms(ef, late))
-        print(f"\n{name}: accel rms no lever arm {rms(ef0):.4f} mg, at {NAVBASE} m apply {rms(ef):.4f} "
-              f"(from {START:.0f} s: {rms(ef0, late):.4f} → {rms(ef, late):.4f}), ignore {rms(efi):.3f} mg "
-              f"max {np.abs(efi).max():.2f}; rate rms {rms(ew0):.2e} °/s either way")
+        print(f"\n{name}: accel rms at the CG {rms(ef0):.4f} mg; at {NAVBASE} m apply {rms(ef):.4f} "
+              f"(from {START:.0f} s: {rms(ef0, late):.4f} → {rms(ef, late):.4f}; records built here "
+              f"{rms(efb):.4f}), ignore {rms(efi):.3f} mg max {np.abs(efi).max():.2f}; "
+              f"rate rms {rms(ew0):.2e} °/s either way")
         assert np.array_equal(ew, ew0) and np.array_equal(ewi, ew0)     # the transfer touches f only
         assert 1.0 <= rms(efi) <= 2.4                                    # the lever-arm term, 1.2 mg
+        assert abs(rms(efb) / rms(ef) - 1.0) <= 0.05
     f0, f, fi, f0_late, f_late = figures["errors off"]
     # the transfer's own error: ω truncation at the knots (5e-4 °/s rms) × 16 m, and the
     # truth's initial ω̇ step (0.056 °/s rate error at the first knot × 16 m = 1.6 cm/s)
@@ -89,7 +99,7 @@ def test_sts1_lever_arm_transfer(sts1):
 
 def test_sts1_lever_arm_velocity_against_truth(sts1):
     """The fit's C_P_b(ω×r) at the knots against the truth's, in platform axes."""
-    truth, off, _ = sts1
+    truth, off, *_ = sts1
     fit = quiet(platforms=at_lever_arm(truth, off, NAVBASE), options=PreprocessOptions(selection="fixed")).fits[2]
     tk = fit.t_knots
     k = np.searchsorted(truth.t, tk)
@@ -105,8 +115,8 @@ def test_sts1_lever_arm_velocity_against_truth(sts1):
 def test_sts1_known_latency(sts1_truth, sts1):
     _, truth = sts1_truth
     for name, settings in (("errors off", ALL_OFF), ("Table 1", {})):
-        ref = _imu(truth, **settings)[1]
-        late = with_latency(truth, 0.020, **settings)[1]
+        ref = _imu(truth, **settings, **AT_CG)[1]
+        late = with_latency(truth, 0.020, **settings, **AT_CG)[1]
         t = _grid(truth, [late])
         _, ef0 = _run(truth, ref, t)
         _, ef = _run(truth, late, t)
@@ -123,7 +133,7 @@ def test_sts1_misalignment_independence_with_lever_arm_and_latency(sts1_truth):
 
     def record(eps_arcsec):
         settings = dict(ALL_OFF, units=1, fixed={"misalignment_arcsec": eps_arcsec})
-        return at_lever_arm(truth, with_latency(truth, 0.020, **settings)[0], NAVBASE)
+        return with_latency(truth, 0.020, **settings)[0]          # the sensors' lever arm
 
     ref_rec = record([0.0, 0.0, 0.0])
     t = _grid(truth, [ref_rec])[::4]
