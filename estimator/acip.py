@@ -209,6 +209,9 @@ def estimate_clock_offset(strapdown: StrapdownData, acip: AcipData, *, search_s:
         delta += sol[0]
         gain = gain + sol[4:]
     resid = r - A @ sol
+    if not np.any(A[:, 0] != 0.0):
+        raise InputError("acip clock offset: the IMU body rates are constant, so they cannot fix "
+                         "the offset; give clock_offset_s")
     cov = np.linalg.pinv(A.T @ A)[0, 0]
     sigma = float(np.sqrt(resid @ resid / (3 * n - 7) * cov))
     if not np.isfinite(sigma) or sigma > 0.1 * search_s or abs(delta) > search_s:

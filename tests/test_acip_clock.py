@@ -1,0 +1,97 @@
+"""IMU–ACIP clock offset (estimated from the body rates) and the ACIP lever-arm transfer.
+
+The ACIP tags here are shifted by a known offset (τ = t + offset): the estimate must find
+it. On the real entry the IMU side is the preprocessor's output from the platform
+simulator (Table 1) and the ACIP is the package simulator with its default errors.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from estimator.acip import difference, estimate_clock_offset
+from estimator.errors import InputError
+from estimator.preprocess import PreprocessOptions, preprocess
+from sim.sensors.acip import AcipSettings, simulate
+from test_acip import OFF, _strapdown_from_truth, synthetic_truth
+from test_preprocess import ALL_OFF, MG, _imu
+
+OFFSET_S = 0.037
+
+
+def shifted(acip, offset_s):
+    return dataclasses.replace(acip, t=acip.t + offset_s)
+
+
+def test_clock_offset_exact_data():
+    """Error-free ACIP on a smooth synthetic flight, tags shifted by 37 ms."""
+    truth = synthetic_truth()
+    imu = _strapdown_from_truth(truth)
+    acip, _ = simulate(AcipSettings(**OFF), truth, None, np.random.SeedSequence(1))
+    for offset in (OFFSET_S, -0.4):
+        c = estimate_clock_offset(imu, shifted(acip, offset))
+        print(f"\noffset {offset * 1e3:.0f} ms: estimated {c.offset_s * 1e3:.5f} ± {c.sigma_s * 1e3:.5f} ms")
+        assert c.estimated and abs(c.offset_s - offset) <= 1e-5
+    d = difference(imu, shifted(acip, OFFSET_S))
+    k = (d.t - acip.t[0]) / 0.02                    # back on the true 50 Hz grid
+    assert np.allclose(k, np.round(k), rtol=0, atol=1e-6)
+    d0 = difference(imu, acip, clock_offset_s=0.0)         # the unshifted tags
+    n = min(len(d.t), len(d0.t))
+    assert np.allclose(d.t[-n:], d0.t[-n:], rtol=0, atol=1e-6)
+    assert np.abs(d.dw[-n:] - d0.dw[-n:]).max() < 1e-8
+
+
+@pytest.fixture(scope="module")
+def entry(sts1_truth):
+    _, truth = sts1_truth
+    imu = preprocess(_imu(truth), PreprocessOptions()).strapdown
+    acip, errors = simulate(AcipSettings(), truth, None, np.random.SeedSequence(5))
+    return truth, imu, acip, errors
+
+
+def test_sts1_clock_offset_37_ms(entry):
+    truth, imu, acip, _ = entry
+    late = shifted(acip, OFFSET_S)
+    d = difference(imu, late)
+    err_ms = (d.clock_offset_s - OFFSET_S) * 1e3
+    print(f"\nACIP clock +{OFFSET_S * 1e3:.0f} ms: estimated {d.clock_offset_s * 1e3:.2f} ± "
+          f"{d.clock.sigma_s * 1e3:.2f} ms (error {err_ms:.2f} ms)")
+    assert d.clock.estimated and abs(err_ms) <= 2.0
+    assert 0.7e-3 <= d.clock.sigma_s <= 2.8e-3
+    # a known offset is applied as given: the times are back on the true 50 Hz grid
+    known = difference(imu, late, clock_offset_s=OFFSET_S)
+    k = (known.t - acip.t[0]) / 0.02
+    assert not known.clock.estimated and np.allclose(k, np.round(k), rtol=0, atol=1e-6)
+
+
+def test_sts1_acip_lever_arm_transfer(sts1_truth):
+    """Error-free ACIP at r against the same at the CG: with the transfer (the IMU's ω, ω̇)
+    the specific-force difference is the CG's; without it, the lever-arm term."""
+    _, truth = sts1_truth
+    imu = preprocess(_imu(truth, **ALL_OFF), PreprocessOptions()).strapdown
+    r = (2.0, 0.5, -1.0)
+    at_cg, _ = simulate(AcipSettings(**OFF), truth, None, np.random.SeedSequence(1))
+    at_r, _ = simulate(AcipSettings(**{**OFF, "lever_arm_m": r}), truth, None, np.random.SeedSequence(1))
+    ref = difference(imu, at_cg, clock_offset_s=0.0)
+    on = difference(imu, at_r, clock_offset_s=0.0)
+    off = difference(imu, at_r, clock_offset_s=0.0, lever_arm=False)
+    res = np.sqrt(np.mean((on.df - ref.df) ** 2, axis=0)) / MG
+    term = np.sqrt(np.mean((off.df - ref.df) ** 2, axis=0)) / MG
+    print(f"\nACIP at {r} m: lever-arm term rms {term.round(3)} mg, left after the transfer {res.round(4)} mg")
+    assert np.all((term >= 0.1) & (term <= 0.6)) and np.all(res <= 0.06 * term)
+    assert np.array_equal(on.dw, ref.dw)
+
+
+def test_clock_offset_bad_input():
+    truth = synthetic_truth()
+    imu = _strapdown_from_truth(truth)
+    acip, _ = simulate(AcipSettings(**OFF), truth, None, np.random.SeedSequence(1))
+    with pytest.raises(InputError, match="clock_offset_s must be finite"):
+        difference(imu, acip, clock_offset_s=float("nan"))
+    still = dataclasses.replace(imu, w_body=np.tile([0.01, 0.0, 0.0], (len(imu.t), 1)))
+    flat = dataclasses.replace(acip, w_body=np.tile([0.01, 0.0, 0.0], (len(acip.t), 1)))
+    with pytest.raises(InputError, match="give clock_offset_s"):
+        difference(still, flat)
