@@ -45,7 +45,7 @@ from estimator.errors import InputError
 from estimator.records import PlatformData, StrapdownData
 from estimator.redundancy import SelectionReport, UnitSeries, combine_units
 from estimator.screening import SampleReport, screen
-from estimator.smoothing import adaptive_smooth, gcv_smooth
+from estimator.smoothing import adaptive_smooth, auto_smooth, gcv_smooth
 
 ARCSEC = np.pi / (180.0 * 3600.0)
 DEG_PER_HOUR = np.pi / (180.0 * 3600.0)
@@ -66,9 +66,11 @@ class PreprocessOptions(BaseModel):
 
     attitude_path: Literal["rotation", "euler"] = Field(
         "rotation", description="rotation: RotationSpline of C_P_b; euler: 3-2-1 angles + eq. 3")
-    smoothing: Literal["interpolate", "adaptive", "gcv"] = Field(
-        "interpolate", description="interpolate: the paper's cubic splines; adaptive: "
-        "locally adaptive smoothing spline from the noise levels below; gcv: one global λ per channel")
+    smoothing: Literal["auto", "interpolate", "adaptive", "gcv"] = Field(
+        "auto", description="auto: the paper's cubic splines at ≤ 1 Hz, above it one smoothing "
+        "spline whose λ keeps the derived noise at the 1 Hz interpolation's (smoothing.auto_smooth); "
+        "interpolate: the paper's cubic splines at any rate; adaptive: locally adaptive smoothing "
+        "spline from the noise levels below; gcv: one global λ per channel")
     lever_arm: Literal["apply", "ignore"] = Field(
         "apply", description="apply: transfer the output to the CG with each unit's lever_arm_m "
         "(f_cg = f_r − ω̇×r − ω×(ω×r)); ignore: output at the platform's location")
@@ -261,6 +263,7 @@ class PlatformFit:
         sigma_a = np.hypot(options.resolver_quantum_arcsec / np.sqrt(12.0),
                            options.resolver_noise_arcsec) * ARCSEC
         mode = options.smoothing
+        self.smoothed = False                      # did any smoothing change the knot values
         self.lever_arm = (np.asarray(data.lever_arm_m, float) if options.lever_arm == "apply"
                           else np.zeros(3))
         self.latency_s = float(data.velocity_latency_s) if options.velocity_latency == "apply" else 0.0
@@ -305,10 +308,15 @@ class PlatformFit:
     def _smooth(self, t, y, sigma):
         mode = self.options.smoothing
         if mode == "adaptive":
-            return adaptive_smooth(t, y, sigma, kappa=self.options.smoothing_margin_sigma).y
-        if mode == "gcv":
-            return gcv_smooth(t, y).y
-        return y
+            out = adaptive_smooth(t, y, sigma, kappa=self.options.smoothing_margin_sigma).y
+        elif mode == "gcv":
+            out = gcv_smooth(t, y).y
+        elif mode == "auto":
+            out = auto_smooth(t, y, sigma).y
+        else:
+            return y
+        self.smoothed = self.smoothed or not np.array_equal(out, y)
+        return out
 
     def _smooth_rotations(self, t, r_pb, sigma, iterations: int = 2):
         """Smooth attitudes in a local rotation-vector parametrization.
@@ -325,6 +333,8 @@ class PlatformFit:
 
         phi = cumulative(r_pb)
         target = self._smooth(t, phi, sigma)
+        if np.array_equal(target, phi):
+            return r_pb
         r_pb = r_pb * Rotation.from_rotvec(target - phi)
         target = target - target[0]
         for _ in range(iterations):
@@ -518,7 +528,7 @@ def preprocess(platforms: PlatformData | Sequence[PlatformData],
         series.append(UnitSeries(unit=unit, w_body=sd.w_body, f_body=sd.f_body,
                                  in_gap=sd.in_gap, available=avail))
     compare = None
-    if options.smoothing != "interpolate" and len(series) > 1 and options.selection != "fixed":
+    if any(f.smoothed for f in fits.values()) and len(series) > 1 and options.selection != "fixed":
         # units are compared on their interpolated data: smoothing must not mask or fake a failure
         raw = options.model_copy(update={"smoothing": "interpolate"})
         compare = []

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.interpolate import make_smoothing_spline
+from scipy.interpolate import CubicSpline, make_smoothing_spline
 from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
 BANDWIDTH_LADDER_S = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0, 32.0)
@@ -142,3 +142,82 @@ def gcv_smooth(t: np.ndarray, y: np.ndarray) -> SmoothingResult:
     y2 = y[:, None] if squeeze else y
     out = np.column_stack([make_smoothing_spline(t, y2[:, j])(t) for j in range(y2.shape[1])])
     return SmoothingResult(out[:, 0] if squeeze else out, np.full(len(t), np.nan))
+
+
+REFERENCE_SPACING_S = 1.0
+"""The paper's downlist spacing (1 Hz): the noise level ``auto`` smoothing holds to."""
+
+
+def _impulse(n_half: int, lam: float | None) -> CubicSpline:
+    """Cubic spline through the knot values of a smoothing spline (λ; None = interpolation)
+    of a unit impulse at the centre of 2·n_half + 1 unit-spaced knots — the preprocessor's
+    pipeline applied to one noise sample."""
+    x = np.arange(2 * n_half + 1, dtype=float)
+    e = np.zeros_like(x)
+    e[n_half] = 1.0
+    y = e if lam is None else make_smoothing_spline(x, e, lam=lam)(x)
+    return CubicSpline(x, y)
+
+
+@lru_cache(maxsize=256)
+def derivative_noise_gain(h_over_dt: float) -> float:
+    """g(H): variance of the derived rate (first derivative) / (σ/Δ)² for white knot noise σ
+    at spacing Δ, averaged over the knot interval, interior, after smoothing with
+    equivalent bandwidth h = H·Δ (H = 0: the interpolating spline). By stationarity
+    Var f'(u) = Σ_n s'(u + n)² with s the impulse response."""
+    n_half = int(np.ceil(10 * h_over_dt)) + 12
+    s = _impulse(n_half, None if h_over_dt == 0.0 else h_over_dt ** 4)
+    u = (np.arange(64) + 0.5) / 64.0
+    n = np.arange(-n_half + 2, n_half - 2)
+    d = s(n_half + u[:, None] + n[None, :], 1)
+    return float(np.mean(np.sum(d * d, axis=1)))
+
+
+@lru_cache(maxsize=256)
+def matched_bandwidth(dt: float, noise_ratio: float = 1.0,
+                      reference_dt: float = REFERENCE_SPACING_S) -> float:
+    """Equivalent bandwidth h (s) at spacing ``dt`` whose derived-rate noise equals that of
+    the interpolating spline at ``reference_dt`` for noise ``noise_ratio`` times lower:
+
+        g(h/Δ)·σ²/Δ² = g(0)·σ_ref²/Δ_ref²,   σ/σ_ref = noise_ratio,
+
+    i.e. the smallest smoothing (least bias in manoeuvres) that keeps the derived rates as
+    quiet as the paper's 1 Hz interpolation of the configured sensor. 0 when no smoothing
+    is needed (Δ ≥ Δ_ref and the noise at its configured level)."""
+    from scipy.optimize import brentq
+    target = derivative_noise_gain(0.0) * (dt / reference_dt) ** 2 / noise_ratio ** 2
+    if target >= derivative_noise_gain(0.0):
+        return 0.0
+    f = lambda log_h: np.log(derivative_noise_gain(round(float(np.exp(log_h)), 9))) - np.log(target)
+    return float(np.exp(brentq(f, np.log(1e-3), np.log(1e3), xtol=1e-4))) * dt
+
+
+def auto_smooth(t: np.ndarray, y: np.ndarray, sigma, *,
+                reference_dt: float = REFERENCE_SPACING_S) -> SmoothingResult:
+    """One global smoothing spline, λ from the sample spacing and the noise
+    (:func:`matched_bandwidth`; λ = h⁴/Δ in units of the noise, Silverman's h⁴ = λΔ/w).
+
+    The noise per column is the larger of ``sigma`` (the configured sensor) and
+    :func:`noise_estimate`; the worst column's ratio sets one bandwidth for all columns
+    (rotation-equivariant for vector data). Interpolates (returns ``y``) where h = 0,
+    e.g. at the paper's 1 Hz with the configured noise."""
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    squeeze = y.ndim == 1
+    y2 = y[:, None] if squeeze else y
+    n = len(t)
+    sigma = np.broadcast_to(np.asarray(sigma, float), (y2.shape[1],))
+    if n < 8 or not np.all(sigma > 0):
+        return SmoothingResult(y.copy(), np.zeros(n))
+    dt = float(np.median(np.diff(t)))
+    if dt >= reference_dt * (1.0 - 1e-6):
+        return SmoothingResult(y.copy(), np.zeros(n))     # the paper's rate: its interpolation
+    ratio = float(np.max(np.maximum(sigma, noise_estimate(y2)) / sigma))
+    h = matched_bandwidth(round(dt, 9), round(ratio, 3), reference_dt)
+    if h == 0.0:
+        return SmoothingResult(y.copy(), np.zeros(n))
+    out = _fit_values(t, y2, h ** 4 / dt)
+    d = np.minimum(np.arange(n), np.arange(n)[::-1])
+    taper = np.clip(d / END_TAPER_KNOTS, 0.0, 1.0)[:, None]
+    out = y2 + taper * (out - y2)
+    return SmoothingResult(out[:, 0] if squeeze else out, np.full(n, h))

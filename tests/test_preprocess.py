@@ -289,7 +289,7 @@ def test_options_schema():
     opts = PreprocessOptions()
     with pytest.raises(ValidationError):
         opts.rate_hz = 10.0
-    assert opts.attitude_path == "rotation" and opts.smoothing == "interpolate"
+    assert opts.attitude_path == "rotation" and opts.smoothing == "auto" and opts.lever_arm == "apply"
 
 
 def test_unusable_input_raises_one_line():
