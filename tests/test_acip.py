@@ -21,7 +21,7 @@ from sim.truth import Truth
 OFF = dict(rate_bias_sigma_pct_fs=0.0, accel_bias_sigma_pct_fs=0.0, rate_scale_factor_sigma_ppm=0.0,
            accel_scale_factor_sigma_ppm=0.0, rate_misalignment_sigma_arcsec=0.0,
            accel_misalignment_sigma_arcsec=0.0, rate_noise_sigma_dps=0.0, accel_noise_sigma_mg=0.0,
-           modes=[], lever_arm_m=(0.0, 0.0, 0.0))
+           modes=[], lever_arm_m=(0.0, 0.0, 0.0), clock_offset_ms=0.0)
 
 
 def run(*args):
@@ -188,7 +188,8 @@ def test_saturation_clips_at_full_scale(truth):
 
 def test_known_calibration_removes_constant_errors(truth):
     s = AcipSettings(rate_noise_sigma_dps=0.0, accel_noise_sigma_mg=0.0, modes=[],
-                     rate_misalignment_sigma_arcsec=1000.0, lever_arm_m=(0.0, 0.0, 0.0))
+                     rate_misalignment_sigma_arcsec=1000.0, lever_arm_m=(0.0, 0.0, 0.0),
+                     clock_offset_ms=0.0)
     data, err = run(s, truth, None, seed())
     fixed = correct(data, calibration_from_errors(err))
     w, f = truth_at(truth, data.t)
@@ -284,7 +285,7 @@ def test_sts1_nominal_acip_within_full_scale_and_noisy(sts1_truth):
     peak_f = np.abs(truth.f_body).max(axis=0) / G0
     assert np.all(peak_w < 0.8 * np.asarray(s.rate_full_scale_dps)), peak_w
     assert np.all(peak_f < 0.8 * np.asarray(s.accel_full_scale_g)), peak_f
-    w, f = truth_at(truth, data.t)
+    w, f = truth_at(truth, data.t - err["clock_offset_s"])     # the package's clock is off
     rate_rms = np.degrees((data.w_body - w).std(axis=0))
     accel_rms = (data.f_body - f).std(axis=0) / G0 * 1e3
     assert np.all(rate_rms > 3 * 0.0057) and np.all(accel_rms > 3 * 0.46)

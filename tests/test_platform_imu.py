@@ -24,7 +24,8 @@ DEG_H = np.pi / 180 / 3600
 OFF = dict(accel_bias_ug=0, accel_scale_factor_ppm=0, accel_noise_ug=0, velocity_quantum_cm_s=0,
            gyro_bias_deg_h=0, gyro_g_sensitive_deg_h_g=0, gyro_g2_sensitive_deg_h_g2=0,
            gyro_random_drift_deg_rt_h=0, misalignment_arcsec=0, resolver_quantum_arcsec=0,
-           resolver_noise_arcsec=0, lever_arm_m=(0.0, 0.0, 0.0))
+           resolver_noise_arcsec=0, lever_arm_m=(0.0, 0.0, 0.0), velocity_latency_ms=0,
+           time_tag_jitter_ms=0)
 MOTION = AnalyticMotion()
 SEED = np.random.SeedSequence(20240601)
 
@@ -83,6 +84,26 @@ def matrix_gimbals(a) -> np.ndarray:
     def ry(x): c, s = np.cos(x), np.sin(x); return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
     def rz(x): c, s = np.cos(x), np.sin(x); return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
     return rx(a[0]) @ ry(a[1]) @ rx(a[2]) @ rz(a[3])
+
+
+def whole_quanta_gimbals(M: np.ndarray, q_arcsec: float) -> np.ndarray:
+    """Gimbal angles (arcsec) OR, PI, IR, AZ — all whole multiples of ``q_arcsec`` — with
+    C_case_P = Rx(OR)·Ry(PI)·Rx(IR)·Rz(AZ) = M to 1e-9 rad, or NaN where none exists with
+    |IR| ≤ 5 quanta. Given IR, row 1 of M·Rz(AZ)ᵀ·Rx(IR)ᵀ·e_y must vanish (Rx·Ry keeps
+    e_y in the y-z plane): m11 sinAZ cosIR + m12 cosAZ cosIR = m13 sinIR, solved for AZ."""
+    out = np.full((len(M), 4), np.nan)
+    for k in range(-5, 6):
+        ir = k * q_arcsec * ARCSEC
+        A, B, C = M[:, 0, 0] * np.cos(ir), M[:, 0, 1] * np.cos(ir), M[:, 0, 2] * np.sin(ir)
+        R, phi = np.hypot(A, B), np.arctan2(B, A)
+        for az in (np.arcsin(C / R) - phi, np.pi - np.arcsin(C / R) - phi):
+            rest = Rotation.from_matrix(M) * Rotation.from_euler("Z", -az[:, None]) * Rotation.from_euler("X", -ir)
+            e = rest.as_euler("XYZ")
+            ang = np.column_stack([e[:, 0], e[:, 1], np.full(len(M), ir), az]) / ARCSEC
+            whole = np.abs(ang / q_arcsec - np.round(ang / q_arcsec)) < 1e-4
+            ok = (np.abs(e[:, 2]) < 1e-9) & whole[:, [0, 1, 3]].all(axis=1) & np.isnan(out[:, 0])
+            out[ok] = np.round(ang[ok] / q_arcsec) * q_arcsec
+    return out
 
 
 # --- conventions -------------------------------------------------------------------
@@ -254,7 +275,14 @@ def test_resolver_noise_sigma_within_5_percent(long):
 
 
 def test_resolver_angles_are_multiples_of_quantum(sts1_truth):
+    """Digitization after the noise: the resolver angles are whole quanta even with noise on;
+    without noise the error is the rounding alone (within half a quantum, rms q/√12)."""
     _, truth = sts1_truth
+    noisy, _ = run(settings(resolver_quantum_arcsec=20.0, resolver_noise_arcsec=12.0), truth)
+    a = whole_quanta_gimbals((pim.C_body_case(10.6).inv()
+                              * Rotation.from_quat(noisy.q_body_platform, scalar_first=True)).as_matrix(), 20.0)
+    assert np.isfinite(a).all(), "a sample is not made of whole quanta"
+    assert np.any(a[:, 2] != 0.0)                       # the inner roll reads noise, digitized
     rec, _ = run(settings(resolver_quantum_arcsec=20.0), truth)
     C_case_b = pim.C_body_case(10.6).inv()
     C_b_P = Rotation.from_quat(rec.q_body_platform, scalar_first=True)
@@ -271,14 +299,20 @@ def test_resolver_angles_are_multiples_of_quantum(sts1_truth):
 
 
 def test_velocity_quantization_non_destructive_over_entry(sts1_truth):
+    """Whole counts of the running total; per axis the error stays in (φ − q, φ] (φ the
+    counter's residue at t0) over the whole entry: no growth. The mean over units is the
+    subject of test_sensor_realism.py."""
     _, truth = sts1_truth
-    rec, _ = run(settings(velocity_quantum_cm_s=1.0), truth)
+    rec, e = run(settings(velocity_quantum_cm_s=1.0), truth)
     counts = unlabelled(rec) / 0.01
     assert np.abs(counts - np.round(counts)).max() < 1e-6
-    err = unlabelled(rec) - sensed_velocity_m50(truth, rec.t) @ rec.C_platform_m50.T
-    print(f"quantization error of the total: {err.min():.5f} … {err.max():.5f} m/s over {rec.t[-1]:.0f} s")
+    assert np.array_equal(rec.v_m50[0], np.zeros(3))
+    phase = e["1/accumulator_phase_m_s"][0]
+    assert np.all((phase >= 0.0) & (phase < 0.01))
+    err = unlabelled(rec) - sensed_velocity_m50(truth, rec.t) @ rec.C_platform_m50.T - phase
+    print(f"quantization error of the total − φ: {err.min():.5f} … {err.max():.5f} m/s over {rec.t[-1]:.0f} s")
     assert err.max() <= 1e-9 and err.min() > -0.01 - 1e-9
-    assert np.abs(np.mean(err) + 0.005) < 0.001          # floor: mean −q/2, no growth
+    assert np.abs(np.mean(err) + 0.005) < 0.001          # floor of (V + φ): mean φ − q/2
 
 
 def test_default_errors_all_visible_on_entry(sts1_truth):

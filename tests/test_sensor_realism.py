@@ -140,7 +140,7 @@ def test_acip_lever_arm_against_analytic_rates():
 
 @pytest.mark.parametrize("override,needle", [
     ("sensors.platform_imu.lever_arm_m=[1.0, 2.0]", "sensors.platform_imu.lever_arm_m"),
-    ("sensors.platform_imu.lever_arm_m=[[16, 0, -1], [16, 0, -1]]", "lever_arm_m: 2 vectors for 3 units"),
+    ("sensors.platform_imu.lever_arm_m=[[16, 0, -1], [16, 0, -1]]", "lever_arm_m: 2 values for 3 units"),
     ("sensors.platform_imu.lever_arm_m=[.nan, 0.0, 0.0]", "sensors.platform_imu.lever_arm_m"),
     ("sensors.acip.lever_arm_m=[0.5, .inf, 0.0]", "sensors.acip.lever_arm_m"),
 ])
@@ -149,3 +149,110 @@ def test_bad_settings_one_line_naming_the_field(override, needle):
         load_scenario(STS1_NOMINAL, [override])
     text = str(exc.value)
     assert needle in text and "\n" not in text, text
+
+
+# --- 2. time tags ----------------------------------------------------------------------------
+
+def sensed_velocity_at(truth, t):
+    """∫ C_M50_b·f_b dt (numpy trapezoid over the truth samples) at any times ``t``: the
+    trapezoid's own interpolant (f linear) between samples."""
+    f = Rotation.from_quat(truth.q_m50_body, scalar_first=True).apply(truth.f_body)
+    V = np.vstack([np.zeros(3), np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(truth.t)[:, None], axis=0)])
+    i = np.clip(np.searchsorted(truth.t, t, side="right") - 1, 0, len(truth.t) - 2)
+    h, step = t - truth.t[i], np.diff(truth.t)[i]
+    return V[i] + f[i] * h[:, None] + (f[i + 1] - f[i]) * (h ** 2 / (2 * step))[:, None]
+
+
+def test_velocity_latency_known_and_written():
+    truth = MOTION.truth(300.0, 20.0)
+    rec, err = pim.simulate_unit(off(velocity_latency_ms=20.0), truth, 1, SEED)
+    assert rec.velocity_latency_s == 0.02 and err["1/velocity_latency_s"][0] == 0.02
+    assert np.array_equal(rec.t, np.arange(1.0, 301.0))       # t0 − 20 ms is before the flight
+    np.testing.assert_allclose(rec.v_m50, sensed_velocity_at(truth, rec.t - 0.02), atol=1e-9, rtol=0)
+    att = (MOTION.C_m50_body(rec.t).inv() * Rotation.from_matrix(rec.C_platform_m50).inv()
+           * Rotation.from_quat(rec.q_body_platform, scalar_first=True).inv()).magnitude()
+    assert att.max() <= 1e-9                                  # the attitude sample is at its tag
+    # one per unit, and into the file
+    recs, _ = pim.simulate(off(velocity_latency_ms=[20.0, 0.0, 35.0]), truth, None, SEED)
+    assert [r.velocity_latency_s for r in recs] == [0.02, 0.0, 0.035]
+    assert recs[1].t[0] == 0.0
+
+
+def test_time_tag_jitter_sigma_and_instants():
+    """δ ~ N(0, σ²) per tag: its σ within 2 % over 20 000 tags; both samples of a unit are
+    taken at tag + δ (velocity also − latency): checked against the closed-form attitude
+    and the trapezoid interpolant at those instants."""
+    truth = MOTION.truth(20000.0, 10.0)
+    rec, err = pim.simulate_unit(off(time_tag_jitter_ms=0.1, velocity_latency_ms=20.0), truth, 2, SEED)
+    d = err["2/time_tag_error_s"][0]
+    assert len(d) == len(rec.t) > 19_000
+    print(f"jitter σ {d.std() * 1e3:.5f} ms (0.1 set), mean {d.mean() * 1e6:.3f} µs")
+    assert abs(d.std() / 1e-4 - 1) < 0.02 and abs(d.mean()) < 3e-6
+    np.testing.assert_allclose(rec.v_m50, sensed_velocity_at(truth, rec.t - 0.02 + d), atol=1e-8, rtol=0)
+    C_true = MOTION.C_m50_body(rec.t + d)
+    C_rec = Rotation.from_matrix(rec.C_platform_m50).inv() * Rotation.from_quat(rec.q_body_platform, scalar_first=True).inv()
+    assert (C_true.inv() * C_rec).magnitude().max() <= 1e-9
+    # and it matters: the attitude at the tag itself is off by |ω|·δ
+    off_tag = (MOTION.C_m50_body(rec.t).inv() * C_rec).magnitude()
+    np.testing.assert_allclose(off_tag, np.linalg.norm(MOTION.w_body) * np.abs(d), rtol=1e-3, atol=1e-12)
+    # other units draw their own δ
+    _, err3 = pim.simulate_unit(off(time_tag_jitter_ms=0.1), truth, 3, SEED)
+    assert abs(np.corrcoef(d, err3["3/time_tag_error_s"][0][:len(d)])[0, 1]) < 0.03
+
+
+def test_acip_clock_offset_tags_and_truth_in_errors(tmp_path):
+    truth = synthetic_truth(60.0)
+    base, _ = acip.simulate(acip.AcipSettings(**ACIP_OFF), truth, None, SEED)
+    data, err = acip.simulate(acip.AcipSettings(**{**ACIP_OFF, "clock_offset_ms": 37.0}), truth, None, SEED)
+    assert err["clock_offset_s"][0] == 0.037
+    np.testing.assert_allclose(data.t - base.t, 0.037, atol=1e-12, rtol=0)
+    w_true = np.radians(3.0) * np.sin(2 * np.pi * (data.t - 0.037) / 60.0)    # sampled at tag − offset
+    assert np.abs(data.w_body[:, 0] - w_true).max() < 1e-9
+    with h5py.File(tmp_path / "a.h5", "w") as f:
+        data.to_h5(f)
+        assert "clock_offset" not in " ".join(f["acip"].attrs)    # unknown to the processor
+    assert acip.AcipSettings().clock_offset_ms == 37.0
+
+
+# --- 3. accumulator phase, resolver digitization --------------------------------------------
+
+def test_accumulator_phase_unbiased_over_units_and_seeds():
+    """Mean quantization error of the downlisted totals over 9 units × 40 seeds: ~0 (a
+    counter started empty, floor(V/q)·q, gives −q/2 on the same velocities)."""
+    truth = MOTION.truth(100.0, 20.0)
+    q = 0.01
+    s = off(units=9, velocity_quantum_cm_s=1.0)
+    errs, old, phases = [], [], []
+    for k in range(40):
+        recs, err = pim.simulate(s, truth, None, np.random.SeedSequence(k))
+        for r in recs:
+            V = sensed_velocity_m50(truth, r.t) @ r.C_platform_m50.T
+            e = r.v_m50 @ r.C_platform_m50.T - V
+            assert np.all(e[0] == 0.0)                        # reads 0 at t0 …
+            errs.append(e[1:])
+            old.append(np.floor(V[1:] / q) * q - V[1:])
+            phases.append(err[f"{r.unit}/accumulator_phase_m_s"][0])
+    errs, old, phases = np.array(errs), np.array(old), np.array(phases)
+    print(f"mean quantization error {errs.mean() * 1e3:+.4f} mm/s (empty counter {old.mean() * 1e3:+.4f})")
+    assert abs(errs.mean()) < 0.05 * q and abs(old.mean() + q / 2) < 0.05 * q
+    assert abs(errs.std() / (q / np.sqrt(6)) - 1) < 0.05       # U(φ−q, φ] with φ ~ U[0, q)
+    assert phases.min() >= 0.0 and phases.max() < q and abs(phases.mean() / (q / 2) - 1) < 0.1
+    # … and a unit's error stays within (φ − q, φ] on each axis (non-destructive counter)
+    e = errs - phases[:, None, :]
+    assert e.max() <= 1e-9 and e.min() > -q - 1e-9
+
+
+def test_resolver_noise_digitized_sigma_matches_monte_carlo():
+    """Noise 12″ then 20″ digitization: the gimbals' error σ (from the misalignment of the
+    rebuilt attitude, 4 gimbals) vs numpy's round((x + n)/q)·q − x with x ~ U(0, q)."""
+    truth = MOTION.truth(20000.0, 10.0)
+    ARCSEC = np.pi / 180 / 3600
+    rec, _ = pim.simulate_unit(off(resolver_noise_arcsec=12.0, resolver_quantum_arcsec=20.0), truth, 1, SEED)
+    C = Rotation.from_matrix(rec.C_platform_m50) * MOTION.C_m50_body(rec.t) * \
+        Rotation.from_quat(rec.q_body_platform, scalar_first=True)
+    got = np.sqrt(np.mean(np.sum(C.as_rotvec() ** 2, axis=1)) / 4) / ARCSEC
+    rng = np.random.default_rng(5)
+    x = rng.uniform(0.0, 20.0, 2_000_000)
+    ref = (np.round((x + 12.0 * rng.standard_normal(x.size)) / 20.0) * 20.0 - x).std()
+    print(f"digitized resolver error σ {got:.3f}″, Monte Carlo {ref:.3f}″, √(σ²+q²/12) {np.hypot(12, 20 / np.sqrt(12)):.3f}″")
+    assert abs(got / ref - 1) < 0.03

@@ -5,8 +5,9 @@ Per triad (rate gyros, linear accelerometers), in sensor axes (paper eqs. 1–2 
 
     m(t) = sat( (I + diag k) · C_s_b · x(t) + b + n(t) + Σ_modes a_j q_j(t) )
 
-- x: truth ``w_body`` / ``f_body`` (JSBSim step, 120 Hz) interpolated to the ACIP clock
-  t0 + i / rate_hz by a cubic spline (at the common instants, every 0.1 s, it *is* truth);
+- x: truth ``w_body`` / ``f_body`` (JSBSim step, 120 Hz) interpolated to the sampling
+  instants t0 + i / rate_hz by a cubic spline (at the common instants, every 0.1 s, it *is*
+  truth);
 - b: bias, 1σ = a fraction of full scale per axis (the ACIP's "1 % of full scale");
 - k: scale-factor error; μ (C_s_b = exp[μ×]): misalignment of the triad to body axes;
 - n: white noise per sample;
@@ -26,7 +27,11 @@ Lever arm: the accelerometers sit at ``lever_arm_m`` = r (body axes from the CG;
 sense f + ω̇×r + ω×(ω×r), with ω and ω̇ the spline of the truth rates and its derivative
 (at 5 °/s and 2 °/s² with |r| = 1 m: 0.8 mg + 3.6 mg, below the 1 % bias of 10 mg).
 r is written as the ``lever_arm_m`` attribute of ``/acip`` (a known mounting).
-Not modelled: quantization of the PCM words, g-sensitivity.
+Clock: the package tags a sample taken at true time τ with τ + ``clock_offset_ms`` (its
+own clock's time, default 37 ms, assumed): the samples are taken at t0 + i / rate_hz and
+tagged t0 + offset + i / rate_hz. The offset is not in the file (the processor estimates
+it); its truth is ``clock_offset_s`` in the errors dict.
+Not modelled: quantization of the PCM words, g-sensitivity, clock drift.
 
 Errors drawn from the given SeedSequence in a fixed order (biases, scale factors,
 misalignments, noise, modes); every term zero → the interpolated truth exactly.
@@ -74,6 +79,8 @@ class AcipSettings(StrictModel):
     rate_full_scale_dps: Pos3 = (10.0, 5.0, 5.0)
     accel_full_scale_g: Pos3 = (1.0, 0.5, 3.0)
     saturate: bool = True
+    clock_offset_ms: float = Field(37.0, ge=-1000.0, le=1000.0,
+                                   description="ACIP tag = true time + offset (unknown to the processor)")
     lever_arm_m: tuple[float, float, float] = Field(
         LEVER_ARM_M, description="accelerometer position in body axes from the CG, m "
                                  "(default: assumed near the CG, 0.5 m ahead and 0.5 m above)")
@@ -217,7 +224,8 @@ def simulate(settings: AcipSettings, truth, frames, seed: np.random.SeedSequence
                           modes, accel_rms, fs_f, settings.saturate)
     saturated = int(sat_w.sum() + sat_f.sum()) if settings.saturate else 0
 
-    data = AcipData(t=t, w_body=w_m, f_body=f_m, lever_arm_m=r)
+    offset = settings.clock_offset_ms * 1e-3
+    data = AcipData(t=t + offset, w_body=w_m, f_body=f_m, lever_arm_m=r)
     if settings.thin_to_hz is not None:
         data = replace(thin(data, settings.thin_to_hz), lever_arm_m=r)   # thin() drops the attribute
     errors = {
@@ -227,5 +235,6 @@ def simulate(settings: AcipSettings, truth, frames, seed: np.random.SeedSequence
         "accel_misalignment": (cal.accel.misalignment, "rad"),
         "saturated_samples": (np.int64(saturated), "1"),
         "lever_arm_m": (r, "m"),
+        "clock_offset_s": (np.float64(offset), "s"),
     }
     return data, errors

@@ -37,8 +37,10 @@ Choices where the paper is silent (DESIGN.md "map, not cage"):
   f_P' is resolved by two fixed-point passes.
 * Inner roll is held at 0 by the redundant-gimbal servo, so the true angles are the
   intrinsic X-Y-Z sequence (outer roll, pitch, azimuth); the resolvers read all four
-  gimbals (inner roll reads 0 + noise). Resolver quantization rounds to the nearest
-  quantum (truncation would be a constant −10″ offset per gimbal, a misalignment).
+  gimbals (inner roll reads 0 + noise). A resolver reads round((angle + noise)/q)·q: the
+  noise is analog, before the digitization, which rounds to the nearest quantum
+  (truncation would be a constant −10″ offset per gimbal, a misalignment); the output
+  error is then quantized noise (σ ≈ √(σ_n² + q²/12) once σ_n ≳ q/2).
   At gimbal pitch ±90° (case x along platform z) the real outer-roll servo flips while
   the inner roll takes the motion; here the angles pass through the singular point
   instead. The rebuilt quaternion is unaffected (only the split between outer roll and
@@ -57,10 +59,17 @@ Choices where the paper is silent (DESIGN.md "map, not cage"):
 * Default REFSMMAT (``refsmmat_euler_zyx_deg`` unset): an entry-aligned platform from the
   first truth sample — x along r, z along the orbit normal r × v, y = z × x (gimbal pitch
   ≈ 0 at entry interface; on sts1_nominal it reaches ~±82° during the banked turns).
-* Accumulators start at 0 at the first truth sample. Downlist times are the multiples of
-  1/rate inside the truth span, tagged with the truth sample time they fall on (within
-  1 µs); others are inserted into the grid (f linear — the trapezoid's own interpolant —
-  and attitude by slerp).
+* Accumulators start at the first truth sample t0, each axis's counter holding a residue
+  φ uniform in [0, q) (its own stream): the downlist reads q·floor((V_P' + φ)/q), 0 at t0,
+  and its error V_P' read − V_P' is uniform in (φ − q, φ] — zero mean over units, not the
+  −q/2 of a counter started empty (which a free integration would carry as a bias).
+* Time tags: downlist tags t are the multiples of 1/rate (those within 1 µs of a truth
+  sample take its time) whose velocity instant lies in the truth span. The velocity sample
+  tagged t is taken at t − L + δ, the attitude sample at t + δ: L = ``velocity_latency_ms``
+  is known (written as ``velocity_latency_s`` on ``/imu/N``), δ ~ N(0, σ²) per tag and
+  unit (``time_tag_jitter_ms``, its own stream) is not; δ is clipped so that both instants
+  lie in the truth span. Instants off the truth grid are inserted into the unit's integration grid (f
+  linear — the trapezoid's own interpolant —, attitude by slerp, ω linear).
 * Samples in a gap or dropped are kept with ``valid = False`` and NaN values (not
   received: nothing to use). A failed unit keeps transmitting (``valid`` stays True):
   spotting it is the preprocessor's unit-to-unit comparison.
@@ -74,7 +83,7 @@ from typing import Literal
 
 import numpy as np
 from numba import njit
-from pydantic import ConfigDict, Field, field_validator, model_validator
+from pydantic import ConfigDict, Field, NonNegativeFloat, field_validator, model_validator
 from scipy.spatial.transform import Rotation, Slerp
 
 from estimator.errors import InputError
@@ -178,6 +187,13 @@ class PlatformImuSettings(_Section):
         LEVER_ARM_M, description="platform (accelerometer) position in body axes from the CG, m: one "
                                  "[x, y, z] for every unit or one per unit; default the forward "
                                  "navigation base, 16 m ahead of and 1 m above the entry CG")
+    # time tags
+    velocity_latency_ms: NonNegativeFloat | list[NonNegativeFloat] = Field(
+        20.0, description="the velocity sample tagged t was taken at t − latency (known: written "
+                          "as velocity_latency_s on /imu/N); one value or one per unit")
+    time_tag_jitter_ms: NonNegativeFloat | list[NonNegativeFloat] = Field(
+        0.1, description="1σ of the white error of the true sampling instant of a unit's two "
+                         "samples relative to their tag (unknown to the processor); one value or one per unit")
     # accelerometers
     accel_bias_ug: float | None = Field(None, ge=0.0, description="unset: Table 1 for the calibration")
     accel_scale_factor_ppm: float = Field(100.0, ge=0.0)
@@ -212,14 +228,20 @@ class PlatformImuSettings(_Section):
             value = getattr(self.fixed, name)
             if isinstance(value, list) and len(value) != self.units:
                 raise ValueError(f"fixed.{name}: {len(value)} vectors for {self.units} units")
-        if isinstance(self.lever_arm_m, list) and len(self.lever_arm_m) != self.units:
-            raise ValueError(f"lever_arm_m: {len(self.lever_arm_m)} vectors for {self.units} units")
+        for name in ("lever_arm_m", "velocity_latency_ms", "time_tag_jitter_ms"):
+            value = getattr(self, name)
+            if isinstance(value, list) and len(value) != self.units:
+                raise ValueError(f"{name}: {len(value)} values for {self.units} units")
         return self
+
+    def per_unit(self, name: str, unit: int) -> np.ndarray:
+        """Unit ``unit``'s value of a one-for-all-or-one-per-unit field (YAML units)."""
+        value = getattr(self, name)
+        return np.asarray(value[unit - 1] if isinstance(value, list) else value, float)
 
     def lever_arm(self, unit: int) -> np.ndarray:
         """Unit ``unit``'s lever arm r (body axes from the CG), m."""
-        r = np.asarray(self.lever_arm_m, float)
-        return r[unit - 1] if r.ndim == 2 else r
+        return self.per_unit("lever_arm_m", unit)
 
     def sigma(self, term: str) -> float:
         """1σ of a constant term in its YAML unit (Table 1 bias columns when unset)."""
@@ -272,7 +294,8 @@ def nominal_platform(settings: PlatformImuSettings, truth) -> Rotation:
 def _child(seed: np.random.SeedSequence, *key: int) -> np.random.Generator:
     """A generator for the spawn child ``key`` of ``seed`` (what ``seed.spawn`` would give,
     whatever has been spawned from it before). Unit u uses child (u, s): s = 0 constant
-    terms, 1 accelerometer noise, 2 random drift, 3 resolver noise, 4 drops."""
+    terms, 1 accelerometer noise, 2 random drift, 3 resolver noise, 4 drops, 5 accumulator
+    phase, 6 time-tag jitter."""
     return np.random.default_rng(
         np.random.SeedSequence(seed.entropy, spawn_key=tuple(seed.spawn_key) + key,
                                pool_size=seed.pool_size))
@@ -401,6 +424,21 @@ def _body_to_m50(q_wxyz, f_b, order):
 
 
 @njit(cache=True)
+def _lever_P(q_m50_b, w, r, M):
+    """D_P = M·C_M50_b·(ω×r) per sample (``q_m50_b`` unit, scalar last; M = C_P_M50)."""
+    n = q_m50_b.shape[0]
+    out = np.empty((n, 3))
+    for i in range(n):
+        a0 = w[i, 1] * r[2] - w[i, 2] * r[1]
+        a1 = w[i, 2] * r[0] - w[i, 0] * r[2]
+        a2 = w[i, 0] * r[1] - w[i, 1] * r[0]
+        b0, b1, b2 = _rotate(q_m50_b[i, 0], q_m50_b[i, 1], q_m50_b[i, 2], q_m50_b[i, 3], a0, a1, a2, 1)
+        for k in range(3):
+            out[i, k] = M[k, 0] * b0 + M[k, 1] * b1 + M[k, 2] * b2
+    return out
+
+
+@njit(cache=True)
 def _drift_pass(qs, theta, f_P, gb, g1, g2, arw, t, order):
     """One fixed-point pass: f_P' from θ, d = b_g + k1∘f_P' + k2∘f_P'∘f_P', θ' = ∫d + ARW."""
     n = f_P.shape[0]
@@ -428,7 +466,7 @@ def _drift_pass(qs, theta, f_P, gb, g1, g2, arw, t, order):
 
 @njit(cache=True)
 def _final_pass(qs, theta, f_P, D_P, sf, ba, t, idx, order):
-    """At the samples ``idx`` (sorted): C_P_P' (scalar last), ∫f̃_P' dt and ∫f_P' dt.
+    """At the samples ``idx`` (sorted): C_P_P' (scalar last), ∫f̃_P' dt, ∫f_P' dt, f̃_P', f_P'.
 
     ``D_P`` (N, 3): the lever-arm velocity C_P_M50·C_M50_b·(ω×r) on the grid, or (0, 3)
     for none. Its step increment is the exact ∫(ω̇×r + ω×(ω×r)) dt of that step (the
@@ -438,6 +476,8 @@ def _final_pass(qs, theta, f_P, D_P, sf, ba, t, idx, order):
     q_out = np.empty((m, 4))
     V = np.empty((m, 3))
     V_true = np.empty((m, 3))
+    F = np.empty((m, 3))
+    F_true = np.empty((m, 3))
     fm_prev = np.empty(3)
     f_prev = np.empty(3)
     S = np.zeros(3)
@@ -473,8 +513,10 @@ def _final_pass(qs, theta, f_P, D_P, sf, ba, t, idx, order):
             for k in range(3):
                 V[j, k] = S[k]
                 V_true[j, k] = S_true[k]
+                F[j, k] = fm_prev[k]
+                F_true[j, k] = f_prev[k]
             j += 1
-    return q_out, V, V_true
+    return q_out, V, V_true, F, F_true
 
 
 def _einsum_order(vectors: np.ndarray) -> int:
@@ -506,73 +548,99 @@ class _Grid:
         self.q_m50_b, f_m50, ok = _body_to_m50(self.q_wxyz, np.ascontiguousarray(f_b), _einsum_order(f_b))
         if not ok:
             raise ValueError("Found zero norm quaternions in `quat`.")
-        self.w = np.asarray(truth.w_body, float)
+        self.w = np.ascontiguousarray(truth.w_body, float)
         self.C_P_m50 = C_P_m50
         f_P = C_P_m50.apply(f_m50)
         self.order = _einsum_order(f_P)           # the passes repeat apply() on f_P's layout
         self.f_P = np.ascontiguousarray(f_P)
-        self.tags = _Instants(self.t, _downlist_times(self.t, settings.downlist_rate_hz)).t
+        self.tags = _Instants(self.t, _downlist_times(self.t, settings.downlist_rate_hz), 1e-6).t
         self._lever: dict[tuple, np.ndarray] = {}
 
     def C_m50_b(self, at: "_Instants") -> Rotation:
         """C_M50_b at the instants: the truth sample on one, a slerp between two otherwise."""
         q = self.q_m50_b[at.nearest].copy()
         if at.off.any():
-            i, h = at.left[at.off], at.h[at.off]
-            R0, R1 = Rotation(self.q_m50_b[i], normalize=False), Rotation(self.q_m50_b[i + 1], normalize=False)
-            q[at.off] = (R0 * Rotation.from_rotvec(h[:, None] * (R0.inv() * R1).as_rotvec())).as_quat()
+            i = at.left[at.off]
+            q[at.off] = _slerp_rows(self.q_m50_b[i], self.q_m50_b[i + 1], at.h[at.off])
         return Rotation(q, normalize=False)
 
     def lever_P(self, r: np.ndarray) -> np.ndarray:
-        """C_P_M50·C_M50_b·(ω×r) on the truth samples (cached per lever arm)."""
+        """D_P = C_P_M50·C_M50_b·(ω×r) on the truth samples (cached per lever arm)."""
         key = tuple(r)
         if key not in self._lever:
-            wr = np.ascontiguousarray(np.cross(self.w, r))
-            self._lever[key] = self.C_P_m50.apply(_body_to_m50(self.q_wxyz, wr, self.order)[1])
+            self._lever[key] = _lever_P(self.q_m50_b, self.w, np.asarray(r, float),
+                                        np.ascontiguousarray(self.C_P_m50.as_matrix()))
         return self._lever[key]
 
-    def sampled(self, instants: np.ndarray, r: np.ndarray):
-        """The unit's integration grid: the truth samples plus the sampling instants not on
-        one (f linear — the trapezoid's own interpolant —, C_M50_b by slerp, ω linear), and
-        each instant's grid index. Returns ``(t, f_P, D_P, idx, at)``."""
-        at = _Instants(self.t, instants)
-        extra, pos = np.unique(at.t[at.off], return_index=True)
-        lever = np.any(r != 0.0)
-        D = self.lever_P(r) if lever else np.zeros((0, 3))
-        if len(extra) == 0:
-            return self.t, self.f_P, D, at.nearest, at
-        i, h = at.left[at.off][pos], at.h[at.off][pos]
-        where = i + 1
-        tg = np.insert(self.t, where, extra)
-        f_P = np.insert(self.f_P, where, self.f_P[i] + h[:, None] * (self.f_P[i + 1] - self.f_P[i]), axis=0)
-        if lever:
-            sub = _Instants(self.t, extra)
+    def lever_P_at(self, at: "_Instants", C_m50_b: Rotation, r: np.ndarray) -> np.ndarray:
+        """D_P at the instants (ω linear between truth samples, C_M50_b as given)."""
+        D = self.lever_P(r)[at.nearest].copy()
+        if at.off.any():
+            i, h = at.left[at.off], at.h[at.off]
             w = self.w[i] + h[:, None] * (self.w[i + 1] - self.w[i])
-            D_extra = self.C_P_m50.apply(self.C_m50_b(sub).apply(np.cross(w, r)))
-            D = np.insert(D, where, D_extra, axis=0)
-        return tg, np.ascontiguousarray(f_P), np.ascontiguousarray(D), np.searchsorted(tg, at.t), at
-
-
-def _subset(at: "_Instants", rows) -> "_Instants":
-    out = _Instants.__new__(_Instants)
-    for name in ("off", "t", "nearest", "left", "h"):
-        setattr(out, name, getattr(at, name)[rows])
-    return out
+            D[at.off] = self.C_P_m50.apply(C_m50_b[at.off].apply(np.cross(w, r)))
+        return D
 
 
 class _Instants:
-    """Sampling instants on the truth grid: snapped to a truth sample within 1 µs
+    """Sampling instants on the truth grid: snapped to a truth sample within ``tol_s``
     (``nearest``, ``off`` False) or between ``left`` and ``left + 1`` at fraction ``h``."""
 
-    def __init__(self, t: np.ndarray, instants: np.ndarray):
+    def __init__(self, t: np.ndarray, instants: np.ndarray, tol_s: float = 1e-9):
         instants = np.asarray(instants, float)
         j = np.clip(np.searchsorted(t, instants), 1, len(t) - 1)
         j = np.where(np.abs(t[j - 1] - instants) <= np.abs(t[j] - instants), j - 1, j)
-        self.off = np.abs(t[j] - instants) > 1e-6
+        self.off = np.abs(t[j] - instants) > tol_s
         self.t = np.where(self.off, instants, t[j])
         self.nearest = j
         self.left = np.clip(np.searchsorted(t, self.t, side="right") - 1, 0, len(t) - 2)
-        self.h = (self.t - t[self.left]) / (t[self.left + 1] - t[self.left])
+        self.step = t[self.left + 1] - t[self.left]
+        self.h = (self.t - t[self.left]) / self.step
+
+    def rows(self) -> np.ndarray:
+        """Grid rows to evaluate: ``nearest`` on the grid, ``left`` and ``left + 1`` off it."""
+        return np.concatenate([self.nearest[~self.off], self.left[self.off], self.left[self.off] + 1])
+
+    def combine(self, values: np.ndarray, between) -> np.ndarray:
+        """Per instant: the row value on the grid, ``between(v_left, v_right, h, step)`` off it
+        (``values`` in the order of :meth:`rows`)."""
+        on, k = ~self.off, int(self.off.sum())
+        out = np.empty((len(self.t),) + values.shape[1:], values.dtype)
+        n_on = int(on.sum())
+        out[on] = values[:n_on]
+        if k:
+            out[self.off] = between(values[n_on:n_on + k], values[n_on + k:], self.h[self.off], self.step[self.off])
+        return out
+
+
+def _trapezoid_between(y0, y1, F0, F1, h, step):
+    """∫ of a linear integrand from the left sample to fraction h (the trapezoid's interpolant)."""
+    hs = (h * step)[:, None]
+    return y0 + F0 * hs + (F1 - F0) * (hs * hs / (2.0 * step[:, None]))
+
+
+def _qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Quaternion product p ⊗ q (scalar last), i.e. ``Rotation(p) * Rotation(q)``, in numpy
+    (scipy's ``__mul__`` costs ~1 µs per rotation)."""
+    pv, pw, qv, qw = p[:, :3], p[:, 3:], q[:, :3], q[:, 3:]
+    return np.concatenate([pw * qv + qw * pv + np.cross(pv, qv),
+                           pw * qw - np.sum(pv * qv, axis=1, keepdims=True)], axis=1)
+
+
+def _slerp_rows(q0, q1, h, step=None):
+    """Slerp (scalar-last unit quaternions) from q0 to q1 at fraction h, the short way."""
+    rel = _qmul(q0 * [-1.0, -1.0, -1.0, 1.0], q1)
+    rel *= np.where(rel[:, 3:] < 0.0, -1.0, 1.0)
+    s = np.linalg.norm(rel[:, :3], axis=1)
+    half = np.arctan2(s, rel[:, 3]) * h
+    axis = rel[:, :3] / np.where(s > 0.0, s, 1.0)[:, None]
+    return _qmul(q0, np.column_stack([axis * np.sin(half)[:, None], np.cos(half)]))
+
+
+def _final_rows(values, at: _Instants, which: str):
+    """The off-grid instants' ``left`` or ``right`` row values (in :meth:`_Instants.rows` order)."""
+    n_on, k = int((~at.off).sum()), int(at.off.sum())
+    return values[n_on:n_on + k] if which == "left" else values[n_on + k:]
 
 
 def _check_truth(truth) -> None:
@@ -618,14 +686,22 @@ def simulate_unit(settings: PlatformImuSettings, truth, unit: int, seed: np.rand
 
 def _simulate_unit(settings: PlatformImuSettings, grid: _Grid, unit: int,
                    seed: np.random.SeedSequence, C_P_m50: Rotation) -> tuple[PlatformData, dict]:
-    r = settings.lever_arm(unit)
-    tags = grid.tags
-    t_vel, t_att = tags, tags                       # sampling instants of the two samples
-    tg, f_P, D_P, at_idx, at = grid.sampled(np.concatenate([t_vel, t_att]), r)
-    m = len(tags)
-    iv, ia = at_idx[:m], at_idx[m:]
+    tg, f_P = grid.t, grid.f_P
     n = len(tg)
     dt = np.diff(tg)
+    r = settings.lever_arm(unit)
+    latency = float(settings.per_unit("velocity_latency_ms", unit)) * 1e-3
+    jitter = float(settings.per_unit("time_tag_jitter_ms", unit)) * 1e-3
+    tags = grid.tags[grid.tags - latency >= tg[0] - 1e-6]
+    if len(tags) == 0:
+        raise InputError(f"{SECTION}.velocity_latency_ms: {latency * 1e3:g} ms leaves no downlist "
+                         f"sample of unit {unit} inside the flight")
+    delta = np.zeros(len(tags))
+    if jitter > 0.0:
+        delta = jitter * _child(seed, unit, 6).standard_normal(len(tags))
+    delta = np.clip(delta, tg[0] - (tags - latency), tg[-1] - tags)       # both inside the span
+    at_v = _Instants(tg, tags - latency + delta)       # the two samples' true instants
+    at_a = _Instants(tg, tags + delta)
     drawn = draw_terms(settings, unit, seed)
     failures = [f for f in settings.failures if f.unit == unit]
     term = {name: _series(name, drawn[name], failures, tg) for name in TERMS}
@@ -645,38 +721,61 @@ def _simulate_unit(settings: PlatformImuSettings, grid: _Grid, unit: int,
                             term["gyro_g_sensitive_deg_h_g"], term["gyro_g2_sensitive_deg_h_g2"],
                             arw, tg, order)
 
-    # Accelerometers on P' and the non-destructive accumulator (on the grid, at iv; P' at ia).
-    both = np.concatenate([iv, ia])
-    sort = np.argsort(both, kind="stable")
-    q_s, V_s, Vt_s = _final_pass(q_static, theta, f_P, D_P, term["accel_scale_factor_ppm"],
-                                 term["accel_bias_ug"], tg, np.ascontiguousarray(both[sort], np.int64), order)
+    # Accelerometers on P' and the non-destructive accumulator, on the truth grid; between
+    # its samples by the trapezoid's own interpolant (and the exact lever-arm change).
+    lever = bool(np.any(r != 0.0))
+    D_P = grid.lever_P(r) if lever else np.zeros((0, 3))
+    rows_v, rows_a = at_v.rows(), at_a.rows()
+    rows = np.concatenate([rows_v, rows_a])
+    sort = np.argsort(rows, kind="stable")
+    out = _final_pass(q_static, theta, f_P, D_P, term["accel_scale_factor_ppm"], term["accel_bias_ug"],
+                      tg, np.ascontiguousarray(rows[sort], np.int64), order)
     unsort = np.empty_like(sort)
     unsort[sort] = np.arange(len(sort))
-    V, V_true = V_s[unsort[:m]], Vt_s[unsort[:m]]
-    C_P_Pp = Rotation(q_s[unsort[m:]], normalize=False)         # at the attitude instants
-    idx = iv
+    q_rows, V_rows, Vt_rows, F_rows, Ft_rows = (x[unsort] for x in out)
+    kv = len(rows_v)
+    V = at_v.combine(np.concatenate([V_rows[:kv], F_rows[:kv]], axis=1),
+                     lambda a, b, h, st: np.concatenate(
+                         [_trapezoid_between(a[:, :3], b[:, :3], a[:, 3:], b[:, 3:], h, st), a[:, 3:]], axis=1))[:, :3]
+    V_true = at_v.combine(np.concatenate([Vt_rows[:kv], Ft_rows[:kv]], axis=1),
+                          lambda a, b, h, st: np.concatenate(
+                              [_trapezoid_between(a[:, :3], b[:, :3], a[:, 3:], b[:, 3:], h, st), a[:, 3:]], axis=1))[:, :3]
+    C_P_Pp = Rotation(at_a.combine(q_rows[kv:], _slerp_rows), normalize=False)   # at the attitude instants
+    if lever and at_v.off.any():
+        # the part of the step up to the instant: D_P(t) − D_P(left), in P' axes at left + 1
+        off = at_v.off
+        right = at_v.left[off] + 1
+        C_Pp_P = Rotation(_final_rows(q_rows[:kv], at_v, "right"), normalize=False).inv()
+        part = C_Pp_P.apply(grid.lever_P_at(at_v, grid.C_m50_b(at_v), r)[off] - D_P[at_v.left[off]])
+        sf = term["accel_scale_factor_ppm"]
+        V[off] += (1.0 + sf[right if len(sf) > 1 else 0]) * part
+        V_true[off] += part
     if settings.accel_noise_ug > 0.0:
         sig = settings.accel_noise_ug * 1e-6 * G0 * np.sqrt(1.0 * dt)       # VRW, τ = 1 s
         inc = sig[:, None] * _child(seed, unit, 1).standard_normal((n - 1, 3))
-        walk = np.cumsum(inc, axis=0)
-        after = idx > 0
-        V[after] += walk[idx[after] - 1]
+        walk = np.empty((n, 3))                                             # on the truth grid
+        walk[0] = 0.0
+        np.cumsum(inc, axis=0, out=walk[1:])
+        j = np.where(at_v.off, at_v.left, at_v.nearest)
+        h = np.where(at_v.off, at_v.h, 0.0)[:, None]
+        V += np.where(h > 0.0, walk[j] + h * (walk[np.minimum(j + 1, n - 1)] - walk[j]), walk[j])
     quantum = settings.velocity_quantum_cm_s * 1e-2
+    phase = quantum * _child(seed, unit, 5).random(3)      # the counters' residue at t0, [0, q)
     if quantum > 0.0:
-        V = np.floor(V / quantum) * quantum
+        V = np.floor((V + phase) / quantum) * quantum
     v_m50 = C_P_m50.inv().apply(V)
 
     # Resolvers: case attitude relative to P', quantized, noisy; quaternion rebuilt.
     C_b_case = C_body_case(settings.navbase_pitch_deg)
-    C_att = grid.C_m50_b(_subset(at, slice(m, None)))
+    C_att = grid.C_m50_b(at_a)
     C_case_Pp = C_b_case.inv() * C_att.inv() * C_P_m50.inv() * C_P_Pp
     angles = gimbal_angles(C_case_Pp)
+    if settings.resolver_noise_arcsec > 0.0:               # noise, then digitization
+        angles = angles + settings.resolver_noise_arcsec * ARCSEC * \
+            _child(seed, unit, 3).standard_normal(angles.shape)
     rq = settings.resolver_quantum_arcsec * ARCSEC
     if rq > 0.0:
         angles = np.round(angles / rq) * rq
-    if settings.resolver_noise_arcsec > 0.0:
-        angles = angles + settings.resolver_noise_arcsec * ARCSEC * \
-            _child(seed, unit, 3).standard_normal(angles.shape)
     q = (C_b_case * gimbal_rotation(angles)).as_quat(scalar_first=True)
     flips = np.cumprod(np.where(np.sum(q[1:] * q[:-1], axis=1) < 0.0, -1.0, 1.0))
     q[1:] *= flips[:, None]
@@ -691,8 +790,11 @@ def _simulate_unit(settings: PlatformImuSettings, grid: _Grid, unit: int,
     errors[f"{unit}/epsilon_arcsec"] = (C_P_Pp.as_rotvec() / ARCSEC, "arcsec")
     errors[f"{unit}/velocity_error_m_s"] = (V - V_true, "m/s")
     errors[f"{unit}/lever_arm_m"] = (r, "m")
+    errors[f"{unit}/velocity_latency_s"] = (np.float64(latency), "s")
+    errors[f"{unit}/time_tag_error_s"] = (delta, "s")
+    errors[f"{unit}/accumulator_phase_m_s"] = (phase, "m/s")
     record = PlatformData(unit=unit, t=t_out, v_m50=v_m50, q_body_platform=q, valid=valid,
-                          C_platform_m50=C_P_m50.as_matrix(), lever_arm_m=r)
+                          C_platform_m50=C_P_m50.as_matrix(), lever_arm_m=r, velocity_latency_s=latency)
     return record, errors
 
 
@@ -701,9 +803,11 @@ def simulate(settings: PlatformImuSettings, truth, frames, seed: np.random.SeedS
     """All units (IMU 1..N), independent errors from one seed; ``frames`` is unused here.
 
     Errors: ``{"<unit>/<term>": (value, units)}`` — the drawn constants (YAML units), the
-    actual platform misalignment ``epsilon_arcsec`` (rotation vector of C_P_P') and the
-    accumulated-velocity error ``velocity_error_m_s`` (downlisted minus ideal, P' axes)
-    at the downlist times ``t``.
+    actual platform misalignment ``epsilon_arcsec`` (rotation vector of C_P_P', at the
+    attitude instants) and the accumulated-velocity error ``velocity_error_m_s``
+    (downlisted minus ideal at the lever-arm point, P' axes, at the velocity instants), for
+    the downlist tags ``t``; ``lever_arm_m``, ``velocity_latency_s``, the jitter draws
+    ``time_tag_error_s`` (true instant − tag) and the counters' ``accumulator_phase_m_s``.
     """
     _check_truth(truth)
     C_P_m50 = nominal_platform(settings, truth)
