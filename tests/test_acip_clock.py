@@ -53,17 +53,22 @@ def entry(sts1_truth):
 
 
 def test_sts1_clock_offset_37_ms(entry):
-    truth, imu, acip, _ = entry
-    late = shifted(acip, OFFSET_S)
-    d = difference(imu, late)
-    err_ms = (d.clock_offset_s - OFFSET_S) * 1e3
-    print(f"\nACIP clock +{OFFSET_S * 1e3:.0f} ms: estimated {d.clock_offset_s * 1e3:.2f} ± "
+    """The package simulator's default clock offset (37 ms, its truth in the errors dict)."""
+    truth, imu, acip, errors = entry
+    true_s = float(errors["clock_offset_s"][0])
+    assert abs(true_s - OFFSET_S) < 1e-12
+    d = difference(imu, acip)
+    err_ms = (d.clock_offset_s - true_s) * 1e3
+    print(f"\nACIP clock +{true_s * 1e3:.0f} ms: estimated {d.clock_offset_s * 1e3:.2f} ± "
           f"{d.clock.sigma_s * 1e3:.2f} ms (error {err_ms:.2f} ms)")
     assert d.clock.estimated and abs(err_ms) <= 2.0
     assert 0.7e-3 <= d.clock.sigma_s <= 2.8e-3
+    # shifted by a further 37 ms here: the estimate follows
+    d2 = estimate_clock_offset(imu, shifted(acip, OFFSET_S))
+    assert abs(d2.offset_s - d.clock_offset_s - OFFSET_S) <= 0.2e-3
     # a known offset is applied as given: the times are back on the true 50 Hz grid
-    known = difference(imu, late, clock_offset_s=OFFSET_S)
-    k = (known.t - acip.t[0]) / 0.02
+    known = difference(imu, acip, clock_offset_s=true_s)
+    k = (known.t - truth.t[0]) / 0.02
     assert not known.clock.estimated and np.allclose(k, np.round(k), rtol=0, atol=1e-6)
 
 

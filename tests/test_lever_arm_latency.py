@@ -21,6 +21,7 @@ from test_preprocess import ALL_OFF, DPS, MG, _err, _grid, _imu, quiet
 
 NAVBASE = np.array([16.0, 0.0, -1.0])       # forward navigation base, body axes from the CG, m
 AT_CG = dict(lever_arm_m=[0.0, 0.0, 0.0])
+ON_TIME = dict(velocity_latency_ms=0.0)          # for the records built here from the truth
 START = 455.0                               # the truth starts with an ω̇ step (JSBSim trim → FCS)
 
 
@@ -59,7 +60,8 @@ def sts1(sts1_truth):
     its default lever arm (the forward navigation base)."""
     _, truth = sts1_truth
     return (truth, _imu(truth, **ALL_OFF, **AT_CG)[1], _imu(truth, **AT_CG)[1],
-            _imu(truth, **ALL_OFF)[1], _imu(truth)[1])
+            _imu(truth, **ALL_OFF)[1], _imu(truth)[1],
+            _imu(truth, **ALL_OFF, **AT_CG, **ON_TIME)[1], _imu(truth, **AT_CG, **ON_TIME)[1])
 
 
 def _run(truth, rec, t, **options):
@@ -71,16 +73,16 @@ def test_sts1_lever_arm_transfer(sts1):
     """The sensors' default lever arm, transferred: errors-off and Table 1 figures against
     the same records at the CG; the records built here from the truth agree with the
     sensor simulator's."""
-    truth, off, table1, off_nav, table1_nav = sts1
+    truth, off, table1, off_nav, table1_nav, off0, table10 = sts1
     assert np.allclose(off_nav.lever_arm_m, NAVBASE)
-    t = _grid(truth, [off])
+    t = _grid(truth, [off, off0])
     late = t > START
     figures = {}
-    for name, rec, nav in (("errors off", off, off_nav), ("Table 1", table1, table1_nav)):
+    for name, rec, nav, rec0 in (("errors off", off, off_nav, off0), ("Table 1", table1, table1_nav, table10)):
         ew0, ef0 = _run(truth, rec, t)
         ew, ef = _run(truth, nav, t)
         ewi, efi = _run(truth, nav, t, lever_arm="ignore")
-        _, efb = _run(truth, at_lever_arm(truth, rec, NAVBASE), t)
+        _, efb = _run(truth, at_lever_arm(truth, rec0, NAVBASE), t)
         figures[name] = (rms(ef0), rms(ef), rms(efi), rms(ef0, late), rms(ef, late))
         print(f"\n{name}: accel rms at the CG {rms(ef0):.4f} mg; at {NAVBASE} m apply {rms(ef):.4f} "
               f"(from {START:.0f} s: {rms(ef0, late):.4f} → {rms(ef, late):.4f}; records built here "
@@ -88,18 +90,18 @@ def test_sts1_lever_arm_transfer(sts1):
               f"rate rms {rms(ew0):.2e} °/s either way")
         assert np.array_equal(ew, ew0) and np.array_equal(ewi, ew0)     # the transfer touches f only
         assert 1.0 <= rms(efi) <= 2.4                                    # the lever-arm term, 1.2 mg
-        assert abs(rms(efb) / rms(ef) - 1.0) <= 0.05
+        assert abs(rms(efb, late) / rms(ef, late) - 1.0) <= 0.05      # built ones start at 450 s
     f0, f, fi, f0_late, f_late = figures["errors off"]
-    # the transfer's own error: ω truncation at the knots (5e-4 °/s rms) × 16 m, and the
-    # truth's initial ω̇ step (0.056 °/s rate error at the first knot × 16 m = 1.6 cm/s)
-    assert f <= 0.06 and f_late <= 1.6 * f0_late
+    # the transfer's own error: ω truncation at the knots (5e-4 °/s rms) × 16 m (and, for
+    # data from 450 s, the truth's initial ω̇ step: 0.056 °/s at the first knot × 16 m)
+    assert f <= 1.6 * f0 and f_late <= 1.6 * f0_late
     f0, f, *_ = figures["Table 1"]
     assert f <= 1.2 * f0
 
 
 def test_sts1_lever_arm_velocity_against_truth(sts1):
     """The fit's C_P_b(ω×r) at the knots against the truth's, in platform axes."""
-    truth, off, *_ = sts1
+    truth, *_, off, _ = sts1
     fit = quiet(platforms=at_lever_arm(truth, off, NAVBASE), options=PreprocessOptions(selection="fixed")).fits[2]
     tk = fit.t_knots
     k = np.searchsorted(truth.t, tk)
@@ -112,18 +114,23 @@ def test_sts1_lever_arm_velocity_against_truth(sts1):
     assert rms(err, late) <= 1.5e-4 and np.abs(err).max() <= 0.02
 
 
-def test_sts1_known_latency(sts1_truth, sts1):
+def test_sts1_known_latency(sts1_truth):
+    """The sensors' 20 ms velocity latency, corrected, against none; cross-checked with
+    records built here (the simulator run on the truth shifted by 20 ms)."""
     _, truth = sts1_truth
     for name, settings in (("errors off", ALL_OFF), ("Table 1", {})):
-        ref = _imu(truth, **settings, **AT_CG)[1]
-        late = with_latency(truth, 0.020, **settings, **AT_CG)[1]
-        t = _grid(truth, [late])
+        ref = _imu(truth, **settings, **AT_CG, **ON_TIME)[1]
+        late = _imu(truth, **settings, **AT_CG)[1]
+        built = with_latency(truth, 0.020, **settings, **AT_CG, **ON_TIME)[1]
+        assert late.velocity_latency_s == 0.020
+        t = _grid(truth, [ref, late, built])
         _, ef0 = _run(truth, ref, t)
         _, ef = _run(truth, late, t)
+        _, efb = _run(truth, built, t)
         _, efi = _run(truth, late, t, velocity_latency="ignore")
-        print(f"\n{name}: accel rms no latency {rms(ef0):.4f} mg, 20 ms corrected {rms(ef):.4f}, "
-              f"ignored {rms(efi):.3f} (max {np.abs(efi).max():.2f})")
-        assert rms(ef) <= 1.2 * rms(ef0)
+        print(f"\n{name}: accel rms no latency {rms(ef0):.4f} mg, 20 ms corrected {rms(ef):.4f} (records "
+              f"built here {rms(efb):.4f}), ignored {rms(efi):.3f} (max {np.abs(efi).max():.2f})")
+        assert rms(ef) <= 1.2 * rms(ef0) and rms(efb) <= 1.2 * rms(ef0)
         if name == "errors off":
             assert 0.15 <= rms(efi) <= 0.5
 
@@ -131,9 +138,10 @@ def test_sts1_known_latency(sts1_truth, sts1):
 def test_sts1_misalignment_independence_with_lever_arm_and_latency(sts1_truth):
     _, truth = sts1_truth
 
-    def record(eps_arcsec):
-        settings = dict(ALL_OFF, units=1, fixed={"misalignment_arcsec": eps_arcsec})
-        return with_latency(truth, 0.020, **settings)[0]          # the sensors' lever arm
+    def record(eps_arcsec):                  # the sensors' default lever arm and 20 ms latency
+        rec = _imu(truth, **dict(ALL_OFF, units=1, fixed={"misalignment_arcsec": eps_arcsec}))[0]
+        assert np.any(rec.lever_arm_m != 0.0) and rec.velocity_latency_s > 0.0
+        return rec
 
     ref_rec = record([0.0, 0.0, 0.0])
     t = _grid(truth, [ref_rec])[::4]
