@@ -13,15 +13,21 @@ For each gimballed platform (IMU unit):
    C_P_b = ``Rotation.from_euler('ZYX', [ψ, θ, φ])``, cubic splines, eq. 3 (singular at
    θ = ±90°, where it warns);
 3. velocity: the accumulated velocity un-labelled to the actual platform with the
-   constant nominal matrix, V_P = C_P_M50 · v_M50, cubic spline through every sample,
-   differentiated: f_P = dV_P/dt (the misalignment cancels, DESIGN.md);
+   constant nominal matrix, V_P = C_P_M50 · v_M50, moved to the CG with the unit's
+   ``lever_arm_m`` r (V_cg = V_r − C_P_b·(ω×r) at the samples, ω from step 2: the
+   velocity form of f_cg = f_r − ω̇×r − ω×(ω×r)), cubic spline through every sample on
+   the times it was taken (tag − ``velocity_latency_s``), differentiated:
+   f_P = dV_P/dt (the misalignment cancels, DESIGN.md);
 4. corrections in platform axes (eqs. 4–5), from a priori options or an estimator
    solution: ω_b/i = ω_b/P + C_b_P·d (d = platform drift rate) and
-   f_P = (f_P,measured − b) / (1 + k);
+   f_P = (f_P,measured − b) / (1 + k) (applied after the transfer: k·(lever-arm term)
+   ≈ 1e-4 × 14 mg is neglected);
 5. f_b = C_b_P · f_P with the spline attitude; output on any time grid.
 
-Optional smoothing (:mod:`estimator.smoothing`) replaces the knot values by locally
-adaptive smoothing-spline estimates before the same interpolation: velocities directly
+Smoothing (:mod:`estimator.smoothing`; default ``auto``: none at the paper's 1 Hz, above
+it one smoothing spline that keeps the derived noise at the 1 Hz level; ``adaptive``:
+locally adaptive) replaces the knot values by smoothing-spline estimates before the same
+interpolation: velocities directly
 (their quantization error is white and non-accumulating), attitudes in a local
 rotation-vector parametrization (the cumulative body-frame increments), Euler angles
 directly on the ``euler`` path. With several units, :mod:`estimator.redundancy` compares
