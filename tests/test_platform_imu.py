@@ -320,11 +320,23 @@ def test_default_errors_all_visible_on_entry(sts1_truth):
     _, truth = sts1_truth
     records, err = pim.simulate(PlatformImuSettings(), truth, None, SEED)
     assert [r.unit for r in records] == [1, 2, 3]
+    C = Rotation.from_quat(truth.q_m50_body, scalar_first=True)
     for r in records:
         eps = np.linalg.norm(platform_misalignment(r, truth), axis=1) / ARCSEC
-        dv = np.abs(err[f"{r.unit}/velocity_error_m_s"][0]).max()
-        print(f"imu {r.unit}: |ε| {eps.min():.1f}…{eps.max():.1f}″, sensed-velocity error max {dv:.3f} m/s")
-        assert eps.max() > 1.0 and 0.01 < dv < 5.0
+        e = err[f"{r.unit}/velocity_error_m_s"][0]
+        # closed form of the accumulated-velocity error: scale factor on the sensed velocity
+        # at the platform (CG trapezoid + lever arm C(ω×r) − C₀(ω₀×r)) plus bias·t; the rest
+        # is the velocity random walk (σ·g0·√t ≈ 2 mm/s) and the count quantization (< 1 cm/s)
+        D = C.apply(np.cross(truth.w_body, r.lever_arm_m))
+        V_P = (sensed_velocity_m50(truth, r.t) + D[np.searchsorted(truth.t, r.t)] - D[0]) @ r.C_platform_m50.T
+        s_ = err[f"{r.unit}/accel_scale_factor_ppm"][0] * 1e-6
+        b = err[f"{r.unit}/accel_bias_ug"][0] * 1e-6 * G0
+        pred = s_ * V_P + b * (r.t - r.velocity_latency_s - truth.t[0])[:, None]
+        rest = np.abs(e - pred).max()
+        print(f"imu {r.unit}: |ε| {eps.min():.1f}…{eps.max():.1f}″, sensed-velocity error max "
+              f"{np.abs(e).max():.3f} m/s, closed form {np.abs(pred).max():.3f} m/s, rest {rest * 1e3:.1f} mm/s")
+        assert eps.max() > 1.0 and np.abs(pred).max() > 0.05
+        assert rest <= 0.02
         counts = unlabelled(r) / 0.01                   # whole counts with every error on
         assert np.abs(counts - np.round(counts)).max() < 1e-6
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 import h5py
 import numpy as np
 import pytest
-from pydantic import ValidationError
 from scipy.integrate import cumulative_simpson
 from scipy.spatial.transform import Rotation
 
@@ -23,7 +22,7 @@ from sim.sensors.platform_imu import G0, PlatformImuSettings
 from conftest import STS1_NOMINAL
 from synthetic_truth import AnalyticMotion
 from test_acip import OFF as ACIP_OFF, synthetic_truth
-from test_platform_imu import OFF, sensed_velocity_m50, truth_attitude
+from test_platform_imu import OFF, sensed_velocity_m50
 
 MOTION = AnalyticMotion()
 SEED = np.random.SeedSequence(20240601)
@@ -143,12 +142,25 @@ def test_acip_lever_arm_against_analytic_rates():
     ("sensors.platform_imu.lever_arm_m=[[16, 0, -1], [16, 0, -1]]", "lever_arm_m: 2 values for 3 units"),
     ("sensors.platform_imu.lever_arm_m=[.nan, 0.0, 0.0]", "sensors.platform_imu.lever_arm_m"),
     ("sensors.acip.lever_arm_m=[0.5, .inf, 0.0]", "sensors.acip.lever_arm_m"),
+    ("sensors.platform_imu.velocity_latency_ms=-5", "sensors.platform_imu.velocity_latency_ms"),
+    ("sensors.platform_imu.velocity_latency_ms=[20, 20]", "velocity_latency_ms: 2 values for 3 units"),
+    ("sensors.platform_imu.velocity_latency_ms=.nan", "sensors.platform_imu.velocity_latency_ms"),
+    ("sensors.platform_imu.time_tag_jitter_ms=-0.1", "sensors.platform_imu.time_tag_jitter_ms"),
+    ("sensors.platform_imu.time_tag_jitter_ms=[0.1, 0.1, 0.1, 0.1]", "time_tag_jitter_ms: 4 values for 3 units"),
+    ("sensors.acip.clock_offset_ms=.nan", "sensors.acip.clock_offset_ms"),
+    ("sensors.acip.clock_offset_ms=5000", "sensors.acip.clock_offset_ms"),
 ])
 def test_bad_settings_one_line_naming_the_field(override, needle):
     with pytest.raises(InputError) as exc:
         load_scenario(STS1_NOMINAL, [override])
     text = str(exc.value)
     assert needle in text and "\n" not in text, text
+
+
+def test_latency_longer_than_the_flight_is_an_input_error():
+    truth = MOTION.truth(2.0, 20.0)
+    with pytest.raises(InputError, match=r"^sensors.platform_imu.velocity_latency_ms: 5000 ms leaves no downlist"):
+        pim.simulate(off(velocity_latency_ms=5000.0), truth, None, SEED)
 
 
 # --- 2. time tags ----------------------------------------------------------------------------

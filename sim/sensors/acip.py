@@ -44,7 +44,7 @@ from dataclasses import replace
 import numpy as np
 from numba import njit
 from pydantic import Field, NonNegativeFloat, PositiveFloat, model_validator
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import CubicSpline, PPoly
 from scipy.signal import lfilter, lfiltic
 
 from estimator.acip import AcipCalibration, TriadCalibration, thin
@@ -154,6 +154,21 @@ def _corrupt(m, sigma, noise, modes, rms, fs, saturate):
     return out, over
 
 
+@njit(cache=True)
+def _lever_accel(w, w_dot, r):
+    """ω̇×r + ω×(ω×r) per sample."""
+    n = w.shape[0]
+    out = np.empty((n, 3))
+    for i in range(n):
+        a0 = w[i, 1] * r[2] - w[i, 2] * r[1]
+        a1 = w[i, 2] * r[0] - w[i, 0] * r[2]
+        a2 = w[i, 0] * r[1] - w[i, 1] * r[0]
+        out[i, 0] = w_dot[i, 1] * r[2] - w_dot[i, 2] * r[1] + w[i, 1] * a2 - w[i, 2] * a1
+        out[i, 1] = w_dot[i, 2] * r[0] - w_dot[i, 0] * r[2] + w[i, 2] * a0 - w[i, 0] * a2
+        out[i, 2] = w_dot[i, 0] * r[1] - w_dot[i, 1] * r[0] + w[i, 0] * a1 - w[i, 1] * a0
+    return out
+
+
 def draw_calibration(settings: AcipSettings, rng: np.random.Generator) -> AcipCalibration:
     """The package's constant errors: biases (σ = % of full scale), scale factors, misalignments."""
     fs_rate = np.radians(settings.rate_full_scale_dps)
@@ -205,8 +220,8 @@ def simulate(settings: AcipSettings, truth, frames, seed: np.random.SeedSequence
     w, f = np.ascontiguousarray(wf[:, :3]), np.ascontiguousarray(wf[:, 3:])
     r = np.asarray(settings.lever_arm_m, float)
     if np.any(r != 0.0):                      # the accelerometers' point: + ω̇×r + ω×(ω×r)
-        w_dot = spline.derivative()(t)[:, :3]
-        f = np.ascontiguousarray(f + np.cross(w_dot, r) + np.cross(w, np.cross(w, r)))
+        w_dot = PPoly(spline.c[:-1, :, :3] * np.array([3.0, 2.0, 1.0])[:, None, None], spline.x)(t)
+        f = np.ascontiguousarray(f + _lever_accel(w, w_dot, r))
 
     rng = np.random.default_rng(seed)
     cal = draw_calibration(settings, rng)

@@ -68,8 +68,10 @@ Choices where the paper is silent (DESIGN.md "map, not cage"):
   tagged t is taken at t − L + δ, the attitude sample at t + δ: L = ``velocity_latency_ms``
   is known (written as ``velocity_latency_s`` on ``/imu/N``), δ ~ N(0, σ²) per tag and
   unit (``time_tag_jitter_ms``, its own stream) is not; δ is clipped so that both instants
-  lie in the truth span. Instants off the truth grid are inserted into the unit's integration grid (f
-  linear — the trapezoid's own interpolant —, attitude by slerp, ω linear).
+  lie in the truth span. Everything is integrated on the truth grid; at an instant between
+  two truth samples the accumulator is the trapezoid's own interpolant (f linear), the
+  lever-arm term D(t) − D(t_left) exact (ω linear, C_M50_b by slerp), P' and the body
+  attitude by slerp, the velocity random walk linear (its bridge mean).
 * Samples in a gap or dropped are kept with ``valid = False`` and NaN values (not
   received: nothing to use). A failed unit keeps transmitting (``valid`` stays True):
   spotting it is the preprocessor's unit-to-unit comparison.
@@ -84,7 +86,7 @@ from typing import Literal
 import numpy as np
 from numba import njit
 from pydantic import ConfigDict, Field, NonNegativeFloat, field_validator, model_validator
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 from estimator.errors import InputError
 from estimator.records import PlatformData, check_time_series
@@ -613,10 +615,18 @@ class _Instants:
         return out
 
 
-def _trapezoid_between(y0, y1, F0, F1, h, step):
-    """∫ of a linear integrand from the left sample to fraction h (the trapezoid's interpolant)."""
-    hs = (h * step)[:, None]
-    return y0 + F0 * hs + (F1 - F0) * (hs * hs / (2.0 * step[:, None]))
+def _accumulated(at: _Instants, V_rows: np.ndarray, F_rows: np.ndarray) -> np.ndarray:
+    """The running integral at the instants: its grid value on a truth sample; off one, the
+    trapezoid's own interpolant (integrand linear) from the left sample, V + F·τ + ΔF·τ²/2Δt."""
+    n_on, k = int((~at.off).sum()), int(at.off.sum())
+    out = np.empty((len(at.t), 3))
+    out[~at.off] = V_rows[:n_on]
+    if k:
+        V0, F0, F1 = V_rows[n_on:n_on + k], F_rows[n_on:n_on + k], F_rows[n_on + k:]
+        step = at.step[at.off][:, None]
+        tau = at.h[at.off][:, None] * step
+        out[at.off] = V0 + F0 * tau + (F1 - F0) * (tau * tau / (2.0 * step))
+    return out
 
 
 def _qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -637,10 +647,9 @@ def _slerp_rows(q0, q1, h, step=None):
     return _qmul(q0, np.column_stack([axis * np.sin(half)[:, None], np.cos(half)]))
 
 
-def _final_rows(values, at: _Instants, which: str):
-    """The off-grid instants' ``left`` or ``right`` row values (in :meth:`_Instants.rows` order)."""
-    n_on, k = int((~at.off).sum()), int(at.off.sum())
-    return values[n_on:n_on + k] if which == "left" else values[n_on + k:]
+def _right_rows(values, at: _Instants):
+    """The off-grid instants' ``left + 1`` row values (``values`` in :meth:`_Instants.rows` order)."""
+    return values[int((~at.off).sum()) + int(at.off.sum()):]
 
 
 def _check_truth(truth) -> None:
@@ -734,18 +743,14 @@ def _simulate_unit(settings: PlatformImuSettings, grid: _Grid, unit: int,
     unsort[sort] = np.arange(len(sort))
     q_rows, V_rows, Vt_rows, F_rows, Ft_rows = (x[unsort] for x in out)
     kv = len(rows_v)
-    V = at_v.combine(np.concatenate([V_rows[:kv], F_rows[:kv]], axis=1),
-                     lambda a, b, h, st: np.concatenate(
-                         [_trapezoid_between(a[:, :3], b[:, :3], a[:, 3:], b[:, 3:], h, st), a[:, 3:]], axis=1))[:, :3]
-    V_true = at_v.combine(np.concatenate([Vt_rows[:kv], Ft_rows[:kv]], axis=1),
-                          lambda a, b, h, st: np.concatenate(
-                              [_trapezoid_between(a[:, :3], b[:, :3], a[:, 3:], b[:, 3:], h, st), a[:, 3:]], axis=1))[:, :3]
+    V = _accumulated(at_v, V_rows[:kv], F_rows[:kv])
+    V_true = _accumulated(at_v, Vt_rows[:kv], Ft_rows[:kv])
     C_P_Pp = Rotation(at_a.combine(q_rows[kv:], _slerp_rows), normalize=False)   # at the attitude instants
     if lever and at_v.off.any():
         # the part of the step up to the instant: D_P(t) − D_P(left), in P' axes at left + 1
         off = at_v.off
         right = at_v.left[off] + 1
-        C_Pp_P = Rotation(_final_rows(q_rows[:kv], at_v, "right"), normalize=False).inv()
+        C_Pp_P = Rotation(_right_rows(q_rows[:kv], at_v), normalize=False).inv()
         part = C_Pp_P.apply(grid.lever_P_at(at_v, grid.C_m50_b(at_v), r)[off] - D_P[at_v.left[off]])
         sf = term["accel_scale_factor_ppm"]
         V[off] += (1.0 + sf[right if len(sf) > 1 else 0]) * part
