@@ -442,6 +442,9 @@ def _preprocess_epilog() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from typing import get_args
+
+    from estimator.preprocess import PreprocessOptions
     parser = argparse.ArgumentParser(prog="bet", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -472,7 +475,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", type=Path, required=True, help="output HDF5 file (/strapdown, /preprocess)")
     p.add_argument("--rate", type=float, help="output rate, Hz (default 50)")
     p.add_argument("--path", choices=["rotation", "euler"], help="attitude path (default rotation)")
-    p.add_argument("--smoothing", choices=["interpolate", "adaptive", "gcv"], help="default interpolate")
+    p.add_argument("--smoothing", choices=list(get_args(PreprocessOptions.model_fields["smoothing"].annotation)),
+                   help="default auto (interpolating at ≤ 1 Hz downlist)")
     p.add_argument("--unit", type=int, help="preferred IMU unit (default 2 if present)")
     p.add_argument("--selection", choices=["select", "average", "fixed"], help="default select")
     p.add_argument("--start", type=float, help="first output time, s")

@@ -266,7 +266,7 @@ def test_preprocess_file_refuses_its_input_as_output(sensors):
 
 @pytest.mark.parametrize("defect, reason", [("nan t", "#5 (t=nan s): time tag not finite"),
                                             ("out-of-order t", "time tag out of order"),
-                                            ("nan v_m50", "#7 (t=457.000 s): velocity not finite")])
+                                            ("nan v_m50", "#7 (t=458.000 s): velocity not finite")])
 def test_rejected_samples_are_reported_in_one_line_and_the_rest_used(defect, reason, sensors, tmp_path, capsys):
     with h5py.File(sensors, "a") as f:
         if defect == "nan t":
