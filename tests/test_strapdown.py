@@ -90,7 +90,8 @@ def _errors_off_strapdown(scenario, truth):
     off = dict(accel_bias_ug=0.0, accel_scale_factor_ppm=0.0, accel_noise_ug=0.0,
                velocity_quantum_cm_s=0.0, gyro_bias_deg_h=0.0, gyro_g_sensitive_deg_h_g=0.0,
                gyro_g2_sensitive_deg_h_g2=0.0, gyro_random_drift_deg_rt_h=0.0,
-               misalignment_arcsec=0.0, resolver_quantum_arcsec=0.0, resolver_noise_arcsec=0.0)
+               misalignment_arcsec=0.0, resolver_quantum_arcsec=0.0, resolver_noise_arcsec=0.0,
+               time_tag_jitter_ms=0.0)            # lever arm and known latency stay on
     settings = scenario.sensors.platform_imu.model_copy(update=off)
     records = simulate(settings, truth, None, np.random.SeedSequence(1))[0]
     with warnings.catch_warnings():
@@ -117,7 +118,7 @@ def test_errors_off_preprocessor_output_at_50_hz(sts1):
           f"max {dr.max() * 1e3:.2f} mm; final |Δv| {dv[-1] * 1e3:.3f} mm/s, max {dv.max() * 1e3:.3f} mm/s "
           f"(at the knots {dv[knot].max() * 1e3:.3f}); attitude final {dth[-1]:.1e}, max {dth.max():.1e} rad "
           f"(at the knots {dth[knot].max():.1e}) — between knots the spline's own truncation")
-    assert dr[-1] <= 0.01 and dr.max() <= 0.01
+    assert dr[-1] <= 0.005 and dr.max() <= 0.005       # measured 2.4 mm (lever arm 16 m, 20 ms latency on)
 
 
 # ------------------------------------------------------------------ order of the scheme
