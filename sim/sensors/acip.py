@@ -44,7 +44,7 @@ from dataclasses import replace
 import numpy as np
 from numba import njit
 from pydantic import Field, NonNegativeFloat, PositiveFloat, model_validator
-from scipy.interpolate import CubicSpline, PPoly
+from scipy.interpolate import CubicSpline
 from scipy.signal import lfilter, lfiltic
 
 from estimator.acip import AcipCalibration, TriadCalibration, thin
@@ -155,6 +155,22 @@ def _corrupt(m, sigma, noise, modes, rms, fs, saturate):
 
 
 @njit(cache=True)
+def _spline_slope(c, x, t, columns):
+    """d/dt of the first ``columns`` columns of the cubic PPoly (c, x) at sorted ``t``
+    (what ``CubicSpline.derivative()`` evaluates: 3c₀τ² + 2c₁τ + c₂ on [x_i, x_i+1))."""
+    n, last = t.shape[0], x.shape[0] - 2
+    out = np.empty((n, columns))
+    i = 0
+    for j in range(n):
+        while i < last and t[j] >= x[i + 1]:
+            i += 1
+        tau = t[j] - x[i]
+        for k in range(columns):
+            out[j, k] = (3.0 * c[0, i, k] * tau + 2.0 * c[1, i, k]) * tau + c[2, i, k]
+    return out
+
+
+@njit(cache=True)
 def _lever_accel(w, w_dot, r):
     """ω̇×r + ω×(ω×r) per sample."""
     n = w.shape[0]
@@ -220,7 +236,7 @@ def simulate(settings: AcipSettings, truth, frames, seed: np.random.SeedSequence
     w, f = np.ascontiguousarray(wf[:, :3]), np.ascontiguousarray(wf[:, 3:])
     r = np.asarray(settings.lever_arm_m, float)
     if np.any(r != 0.0):                      # the accelerometers' point: + ω̇×r + ω×(ω×r)
-        w_dot = PPoly(spline.c[:-1, :, :3] * np.array([3.0, 2.0, 1.0])[:, None, None], spline.x)(t)
+        w_dot = _spline_slope(spline.c, spline.x, t, 3)
         f = np.ascontiguousarray(f + _lever_accel(w, w_dot, r))
 
     rng = np.random.default_rng(seed)

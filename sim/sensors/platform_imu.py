@@ -360,8 +360,8 @@ def _dot3(m0, m1, m2, a0, a1, a2, order):
 
 
 @njit(cache=True, inline="always")
-def _rotate(x, y, z, w, a0, a1, a2, order):
-    """``Rotation.from_quat([x, y, z, w], normalize=False).apply(a)`` (as_matrix, then einsum)."""
+def _matrix(x, y, z, w):
+    """The rows of ``Rotation.from_quat([x, y, z, w], normalize=False).as_matrix()``."""
     x2 = x * x
     y2 = y * y
     z2 = z * z
@@ -372,10 +372,21 @@ def _rotate(x, y, z, w, a0, a1, a2, order):
     yw = y * w
     yz = y * z
     xw = x * w
-    b0 = _dot3(x2 - y2 - z2 + w2, 2 * (xy - zw), 2 * (xz + yw), a0, a1, a2, order)
-    b1 = _dot3(2 * (xy + zw), - x2 + y2 - z2 + w2, 2 * (yz - xw), a0, a1, a2, order)
-    b2 = _dot3(2 * (xz - yw), 2 * (yz + xw), - x2 - y2 + z2 + w2, a0, a1, a2, order)
-    return b0, b1, b2
+    return (x2 - y2 - z2 + w2, 2 * (xy - zw), 2 * (xz + yw),
+            2 * (xy + zw), - x2 + y2 - z2 + w2, 2 * (yz - xw),
+            2 * (xz - yw), 2 * (yz + xw), - x2 - y2 + z2 + w2)
+
+
+@njit(cache=True, inline="always")
+def _apply(m, a0, a1, a2, order):
+    return (_dot3(m[0], m[1], m[2], a0, a1, a2, order), _dot3(m[3], m[4], m[5], a0, a1, a2, order),
+            _dot3(m[6], m[7], m[8], a0, a1, a2, order))
+
+
+@njit(cache=True, inline="always")
+def _rotate(x, y, z, w, a0, a1, a2, order):
+    """``Rotation.from_quat([x, y, z, w], normalize=False).apply(a)`` (as_matrix, then einsum)."""
+    return _apply(_matrix(x, y, z, w), a0, a1, a2, order)
 
 
 @njit(cache=True, inline="always")
@@ -489,10 +500,10 @@ def _final_pass(qs, theta, f_P, D_P, sf, ba, t, idx, order):
         if j >= m:
             break
         x, y, z, w = _platform_quat(qs, theta, i)
-        f = _rotate(-x, -y, -z, w, f_P[i, 0], f_P[i, 1], f_P[i, 2], order)
+        M = _matrix(-x, -y, -z, w)
+        f = _apply(M, f_P[i, 0], f_P[i, 1], f_P[i, 2], order)
         if lever and i > 0:
-            dL = _rotate(-x, -y, -z, w, D_P[i, 0] - D_P[i - 1, 0], D_P[i, 1] - D_P[i - 1, 1],
-                         D_P[i, 2] - D_P[i - 1, 2], order)
+            dL = _apply(M, D_P[i, 0] - D_P[i - 1, 0], D_P[i, 1] - D_P[i - 1, 1], D_P[i, 2] - D_P[i - 1, 2], order)
         else:
             dL = (0.0, 0.0, 0.0)
         rs = i if sf.shape[0] > 1 else 0
