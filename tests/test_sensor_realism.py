@@ -108,6 +108,10 @@ def test_platform_lever_arm_on_jsbsim_entry(sts1_truth):
     trap = V[np.searchsorted(truth.t, rec.t)]
     diff = np.abs(got - trap).max()
     print(f"sts1 lever arm: |C(ω×r)| up to {np.abs(closed).max():.3f} m/s; vs trapezoid {diff:.2e} m/s")
+    for name, r in (("platform", R_NAV), ("ACIP", np.array(acip.LEVER_ARM_M))):
+        mg = np.linalg.norm(np.cross(wd, r) + np.cross(w[:-1], np.cross(w[:-1], r)), axis=1) / G0 * 1e3
+        print(f"  sensed-force difference at the {name} point {r.tolist()} m vs the CG: "
+              f"rms {np.sqrt(np.mean(mg ** 2)):.3f} mg, max {mg.max():.2f} mg")
     assert np.abs(closed).max() > 0.5 and diff <= 1e-6
     # the rest of the errors-off record is still the CG's truth
     np.testing.assert_allclose(rec.v_m50 - closed, sensed_velocity_m50(truth, rec.t), atol=1e-6, rtol=0)
