@@ -95,8 +95,9 @@ def test_the_digest_names_the_resolved_change():
 # ------------------------------------------------------------------ 3. no usable IMU unit
 
 def test_a_run_with_no_usable_unit_is_refused(tmp_path, capsys):
-    """Unit 2 alone (selection fixed) with its first 30 s lost: 30 s × 50 Hz = 1500 of the
-    (560 − 450) · 50 + 1 = 5501 output samples have no unit; they used to be NaN scores
+    """Unit 2 alone (selection fixed) with its first 30 s lost: 29 s × 50 Hz = 1450 of the
+    (560 − 451) · 50 + 1 = 5451 output samples (the first downlist tag
+    is 451 s: the 20 ms velocity latency puts the 450 s one before the truth) have no unit; they used to be NaN scores
     and "imu -1" with exit 0."""
     out = tmp_path / "out.h5"
     for flag in ([], ["--json"]):
@@ -106,7 +107,7 @@ def test_a_run_with_no_usable_unit_is_refused(tmp_path, capsys):
                                            "-o", out, *flag])
         assert code == 2 and stdout == ""
         assert len(err) == 1 and err[0].startswith(f"bet: error: {STS1_NOMINAL}: preprocess: "), err
-        assert "no usable IMU unit at 1500 of 5501 output samples, t = 450.00–479.98 s" in err[0]
+        assert "no usable IMU unit at 1450 of 5451 output samples, t = 451.00–479.98 s" in err[0]
         assert "selection fixed, preferred imu 2" in err[0] and "imu -1" not in err[0]
     assert list(tmp_path.iterdir()) == []
 
@@ -127,7 +128,7 @@ def short_files(tmp_path_factory):
 @pytest.mark.parametrize("flags, count, named", [
     (["--start", "0", "--end", "1e9"], "50,000,000,001", "(t_end_s − t_start_s)"),          # 1e9 s × 50 Hz + 1
     (["--start", "450", "--end", "1000", "--rate", "10000"], "5,500,001", "(t_end_s − t_start_s)"),
-    (["--end", "1000", "--rate", "10000"], "5,500,001", "first /imu/N/t 450 s"),           # start from the file
+    (["--end", "1000", "--rate", "10000"], "5,490,001", "first /imu/N/t 451 s"),           # start from the file
     (["--option", "t_start_s=-1e6"], "50,025,501", "last /imu/N/t 510 s")])
 def test_too_many_output_samples_are_refused_before_work(flags, count, named, short_files, tmp_path, capsys):
     src = short_files / "sensors.h5"
@@ -141,11 +142,11 @@ def test_too_many_output_samples_are_refused_before_work(flags, count, named, sh
 
 
 def test_the_limit_is_not_hit_by_a_fine_grid(short_files, tmp_path, capsys):
-    """10 kHz, the schema's highest rate, over the 60 s file: 600,001 samples, accepted."""
+    """10 kHz, the schema's highest rate, over the 59 s file (451–510 s): 590,001 samples, accepted."""
     code, out, err = _call(capsys, ["preprocess", short_files / "sensors.h5", "-o", tmp_path / "o.h5",
                                     "--rate", "10000"])
     assert code == 0, err
-    assert "/strapdown 600001 samples" in out
+    assert "/strapdown 590001 samples" in out
 
 
 def test_a_scenario_whose_grid_is_too_long_is_refused_before_flying(tmp_path, capsys):
@@ -180,14 +181,14 @@ def test_figures_on_a_short_flight(short_files, tmp_path, capsys):
     assert [Path(p).name for p in out.split()] == ["fig3.png", "fig7.png", "fig8.png"]
     assert sorted(p.name for p in outdir.iterdir()) == ["fig3.png", "fig7.png", "fig8.png"]
     assert len(err) == 1 and err[0].startswith(f"bet: warning: {run}: fig4, fig5, fig6 not drawn: "), err
-    assert "450.0–510.0 s" in err[0] and "1300" in err[0]
+    assert "451.0–510.0 s" in err[0] and "1300" in err[0]
     for p in outdir.iterdir():
         assert matplotlib.image.imread(p).shape[0] > 300
 
     plan = figure_plan(run)
-    assert plan.window is None and plan.quiet == (460.0, 490.0)       # not an inverted interval
-    assert plan.gap == (476.5, 483.5) and not plan.gap_in_file         # 7 s at the middle of 450–510 s
-    assert plan.gap_window == (461.5, 510.0)                           # 15 s before, clipped to the data
+    assert plan.window is None and plan.quiet == (461.0, 491.0)       # not an inverted interval
+    assert plan.gap == (477.0, 484.0) and not plan.gap_in_file         # 7 s at the middle of 451–510 s
+    assert plan.gap_window == (462.0, 510.0)                           # 15 s before, clipped to the data
     assert set(plan.skipped) == {"fig4", "fig5", "fig6"}
 
 
@@ -223,7 +224,7 @@ def test_fig8_of_the_nominal_flight_is_the_papers_gap(nominal_run):
     plan = figure_plan(nominal_run)
     assert plan.gap == (1305.0, 1312.0) and not plan.gap_in_file
     assert plan.window == (1290.0, 1350.0) and plan.gap_window == (1290.0, 1350.0)
-    assert plan.quiet == (460.0, 490.0) and plan.skipped == {}
+    assert plan.quiet == (461.0, 491.0) and plan.skipped == {}        # 10–40 s after the first sample
 
 
 # ------------------------------------------------------------------ 5. conveniences
