@@ -150,6 +150,9 @@ def acip_comparison(ctx: Context) -> dict:
                               ("std_f", MG, "mg")):
         for axis, v in zip("xyz", getattr(d, name) / scale):
             out[f"acip.{name}_{unit}.{axis}"] = float(v)
+    true_offset = float(np.asarray(r.sensors.errors["acip"]["clock_offset_s"][0]))
+    out["acip.clock_offset_ms"] = d.clock.offset_s * 1e3
+    out["acip.clock_offset_error_ms"] = (d.clock.offset_s - true_offset) * 1e3
     return out
 
 
