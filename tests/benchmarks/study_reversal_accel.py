@@ -45,11 +45,17 @@ MANOEUVRE_S = (-5.0, 45.0)
 MG = 1e-3 * G0_MPS2
 
 
+UNKNOWN_TIMING = ("time_tag_jitter_ms",)
+"""Timing errors the processor is not told (zeroed too; the lever arm and the known
+velocity latency are geometry and metadata: they stay, and the preprocessor corrects them)."""
+
+
 def errors_off(imu_settings):
     """The scenario's platform IMU settings with every error term zeroed."""
     off = {name: 0.0 for name, field in type(imu_settings).model_fields.items()
            if name not in GEOMETRY and name.endswith(ERROR_UNITS)
            and (field.annotation in (float, float | None))}
+    off.update({name: 0.0 for name in UNKNOWN_TIMING})
     return imu_settings.model_copy(update=off)
 
 
