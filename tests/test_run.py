@@ -35,9 +35,12 @@ def test_json_summary_has_the_contract_keys_and_sane_values(run_json):
     s = run_json["strapdown"]
     for key in ("rate_rms_dps", "rate_max_dps", "accel_rms_mg", "accel_max_mg"):
         assert math.isfinite(s[key]) and s[key] > 0.0, key
-    # Table 1 errors, interpolating splines: the paper's ~0.01 deg/s and ~1 mg level
-    assert s["rate_rms_dps"] < 0.05
-    assert s["accel_rms_mg"] < 1.5
+    # Table 1 errors, interpolating splines: the paper's ~0.01 deg/s and ~1 mg level (measured
+    # 0.0114 °/s, 0.87 mg rms; 0.033 °/s, 3.5 mg max); below half of it the sensors would
+    # not be erring as Table 1 says
+    assert 0.006 < s["rate_rms_dps"] < 0.02
+    assert 0.45 < s["accel_rms_mg"] < 1.5
+    assert s["rate_max_dps"] < 0.065 and s["accel_max_mg"] < 7.0
     assert s["rate_max_dps"] >= s["rate_rms_dps"] and s["accel_max_mg"] >= s["accel_rms_mg"]
 
 
