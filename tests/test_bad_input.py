@@ -235,6 +235,45 @@ def test_malformed_imu_layout_is_one_line(damage, sensors, tmp_path, capsys):
     assert _digest(sensors) == before and not out.exists()
 
 
+@pytest.mark.parametrize("group, attr, value, reason", [
+    ("imu/2", "lever_arm_m", [np.nan, 0.0, 0.0], "is not finite"),
+    ("imu/2", "lever_arm_m", [16.0, 0.0], "has 2 values, expected 3"),
+    ("imu/2", "lever_arm_m", "forward", "is not numeric"),
+    ("imu/2", "velocity_latency_s", np.inf, "is not finite"),
+    ("imu/2", "velocity_latency_s", [0.02, 0.02], "has 2 values, expected 1"),
+])
+def test_bad_metadata_attribute_is_one_line(group, attr, value, reason, sensors, tmp_path, capsys):
+    """A flight file's lever arm or latency attribute that cannot be used: exit 2, one line
+    naming the file, the group and the attribute; no output, the input untouched."""
+    with h5py.File(sensors, "a") as f:
+        f[group].attrs[attr] = value
+    before = _digest(sensors)
+    out = tmp_path / "out.h5"
+    _fails(capsys, ["preprocess", sensors, "-o", out], str(sensors), f"attribute {attr} of /{group}", reason)
+    assert not out.exists() and _digest(sensors) == before
+
+
+def test_a_file_without_metadata_is_read_as_at_the_cg_and_on_time(sensors, tmp_path, capsys):
+    """Older files (or flight files) without the attributes: lever arm 0, latency 0 — the
+    output then differs from the file's own by the lever-arm term and the uncorrected 20 ms
+    latency (2.1 mg rms measured)."""
+    with_attrs = tmp_path / "with.h5"
+    assert main(["preprocess", str(sensors), "-o", str(with_attrs)]) == 0
+    with h5py.File(sensors, "a") as f:
+        for u in ("1", "2", "3"):
+            del f[f"imu/{u}"].attrs["lever_arm_m"]
+            del f[f"imu/{u}"].attrs["velocity_latency_s"]
+    out = tmp_path / "out.h5"
+    assert main(["preprocess", str(sensors), "-o", str(out)]) == 0
+    assert capsys.readouterr().err == ""
+    with h5py.File(with_attrs, "r") as a, h5py.File(out, "r") as b:
+        assert np.array_equal(a["strapdown/w_body"][()], b["strapdown/w_body"][()])
+        df = (b["strapdown/f_body"][()] - a["strapdown/f_body"][()]) / 9.80665e-3
+    rms = float(np.sqrt(np.mean(np.sum(df**2, axis=1))))
+    print(f"\nno metadata − with metadata: {rms:.2f} mg rms")
+    assert 1.0 <= rms <= 2.4
+
+
 def test_a_truncated_hdf5_file_is_one_line(sensors, tmp_path, capsys):
     sensors.write_bytes(sensors.read_bytes()[:5_000_000])
     _fails(capsys, ["preprocess", sensors, "-o", tmp_path / "out.h5"], sensors, "cannot open as HDF5")
