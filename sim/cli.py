@@ -63,15 +63,6 @@ def cmd_validate(args) -> int:
     return 0
 
 
-def _run(scenario, output):
-    """sim.runner's run and its results file (nothing written if the run is refused)."""
-    from sim.runner import execute, write
-    result = execute(scenario)
-    result.summary["output"] = str(output)
-    write(result, scenario, output)
-    return result
-
-
 def cmd_truth(args) -> int:
     from sim.results import results_file
     from sim.truth import fly
@@ -176,10 +167,10 @@ def check_preprocess_grid(path: Path, options) -> None:
 
 
 def cmd_run(args) -> int:
-    from sim.runner import summary_table
+    from sim.runner import run, summary_table
     scenario = _scenario(args)
     output = _output(args.output or _default_output(args, scenario), args.scenario)
-    result = _run(scenario, output)
+    result = run(scenario, output)
     if args.json:
         print(_dumps(result.summary))
     else:
@@ -326,12 +317,12 @@ def cmd_montecarlo(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers {args.workers}: must be at least 1")
     if args.run is not None:
-        from sim.runner import summary_table
+        from sim.runner import run, summary_table
         if args.run < 0:
             raise InputError(f"--run {args.run}: run indices start at 0")
         one = run_scenario(scenario, args.run)
         output = _output(args.output or _default_output(args, scenario, f"_run{args.run}"), args.scenario)
-        result = _run(one, output)
+        result = run(one, output)
         print(_dumps(result.summary) if args.json else summary_table(result.summary))
         return 0
     output = _output(args.output or _default_output(args, scenario, "_mc"), args.scenario)

@@ -66,13 +66,21 @@ def run_metrics(result) -> dict:
     return out
 
 
-def _window(result, t0: float, t1: float) -> dict:
+def _window_errors(result, t0: float, t1: float):
+    """Strapdown samples in [t0, t1]: (mask, t, rate error °/s, acceleration error mg) against truth."""
     from sim.score import truth_at
     sd = result.preprocessed.strapdown
     m = (sd.t >= t0) & (sd.t <= t1)
     t = sd.t[m]
     dw = (sd.w_body[m] - truth_at(result.truth, "w_body", t)) / DEG
     df = (sd.f_body[m] - truth_at(result.truth, "f_body", t)) / MG
+    return m, t, dw, df
+
+
+def _window(result, t0: float, t1: float) -> dict:
+    from sim.score import truth_at
+    sd = result.preprocessed.strapdown
+    m, t, dw, df = _window_errors(result, t0, t1)
     dv = np.cumsum(0.5 * (df[1:] + df[:-1]) * MG * np.diff(t)[:, None], axis=0)
     knots = np.abs(t[1:] - np.round(t[1:])) < 1e-6          # at the 1 Hz downlist samples
     # the same in platform axes, where the counts are taken: derived C_P_b·f_b against the
@@ -178,12 +186,8 @@ def sts1_nominal(ctx: Context) -> dict:
 def sts1_rcs(ctx: Context) -> dict:
     """Jet-flown rolls: the run, and per-axis rms errors between the first roll and the
     first reversal (750–1290 s: the jets' limit cycle, no roll manoeuvre)."""
-    from sim.score import truth_at
     r = ctx.run("sts1_rcs")
-    sd = r.preprocessed.strapdown
-    m = (sd.t >= 750.0) & (sd.t <= 1290.0)
-    dw = (sd.w_body[m] - truth_at(r.truth, "w_body", sd.t[m])) / DEG
-    df = (sd.f_body[m] - truth_at(r.truth, "f_body", sd.t[m])) / MG
+    _, _, dw, df = _window_errors(r, 750.0, 1290.0)
     out = run_metrics(r)
     for axis, w, f in zip("xyz", np.sqrt(np.mean(dw**2, axis=0)), np.sqrt(np.mean(df**2, axis=0))):
         out[f"rcs.between_rolls.rate_rms_dps.{axis}"] = float(w)

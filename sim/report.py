@@ -24,7 +24,7 @@ Every PNG is written to a temporary sibling and renamed into place when complete
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import matplotlib
@@ -265,7 +265,6 @@ def paper_figures(results: str | Path, outdir: str | Path, gap_s: tuple[float, f
 
     from estimator.acip import difference, thin
     from estimator.preprocess import preprocess
-    from estimator.records import PlatformData
 
     results, outdir = Path(results), Path(outdir)
     truth, strapdown, acip, imu, scenario, options = data = _read_results(results)
@@ -310,9 +309,8 @@ def paper_figures(results: str | Path, outdir: str | Path, gap_s: tuple[float, f
         in_gap = (base.t > g0 + 1e-9) & (base.t < g1 - 1e-9)      # the samples strictly inside
         held = (np.all(np.isfinite(base.v_m50[in_gap])) and np.all(np.isfinite(base.q_body_platform[in_gap])))
         whole = base.valid | in_gap if plan.gap_in_file and held else base.valid
-        def variant(valid):
-            return PlatformData(unit=base.unit, t=base.t, v_m50=base.v_m50, q_body_platform=base.q_body_platform,
-                                valid=valid, C_platform_m50=base.C_platform_m50)
+        def variant(valid):      # the same record (its lever arm and latency too), other valid flags
+            return replace(base, valid=valid)
         fixed = options.model_copy(update={"selection": "fixed", "unit": unit})
         grid = strapdown.t[(strapdown.t >= plan.gap_window[0]) & (strapdown.t <= plan.gap_window[1])]
         with warnings.catch_warnings():

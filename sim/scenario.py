@@ -103,19 +103,26 @@ class Scenario(StrictModel):
         return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
 
 
-def apply_override(data: dict, assignment: str) -> None:
-    """Apply one ``dotted.key=value`` override in place (value parsed as YAML)."""
+def parse_override(assignment: str) -> tuple[str, list[str], object]:
+    """``dotted.key=value`` → (key, its parts, the value parsed as YAML); ``stations[1]``
+    is ``stations.1``. :class:`InputError` naming the key if malformed."""
     if "=" not in assignment:
         raise InputError(f"--set {assignment!r}: expected dotted.key=value")
     key, text = assignment.split("=", 1)
     key = key.strip()
-    parts = re.sub(r"\[(\d+)\]", r".\1", key).split(".")   # stations[1] == stations.1
+    parts = re.sub(r"\[(\d+)\]", r".\1", key).split(".")
     if not all(parts):
         raise InputError(f"--set {key}: expected dotted.key=value")
     try:
         value = yaml.safe_load(text) if text.strip() else None
     except yaml.YAMLError:
         raise InputError(f"--set {key}: the value {text!r} is not valid YAML") from None
+    return key, parts, value
+
+
+def apply_override(data: dict, assignment: str) -> None:
+    """Apply one ``dotted.key=value`` override in place (value parsed as YAML)."""
+    key, parts, value = parse_override(assignment)
     node = data
     for i, part in enumerate(parts):
         last = i == len(parts) - 1
@@ -173,9 +180,26 @@ def did_you_mean(loc: tuple) -> str:
     return f" (did you mean {close[0]}?)" if close else ""
 
 
+_UNION_TAG = re.compile(r"^(constrained-\w+|float|int|str|bool|none|\w+\[.*\])$")
+"""The member names pydantic puts in an error's location for a union field (``one value
+or one per unit``): not field names, left out of the message."""
+
+
+_TYPE_MISMATCH = {"float_type", "float_parsing", "int_type", "int_parsing", "list_type", "tuple_type"}
+
+
+def _field_path(err) -> tuple:
+    return tuple(p for p in err["loc"] if not (isinstance(p, str) and _UNION_TAG.match(p)))
+
+
 def _format_error(path, exc: ValidationError) -> str:
-    err = exc.errors()[0]
-    loc = ".".join(str(p) for p in err["loc"])
+    errors = exc.errors()
+    field = _field_path(errors[0])
+    # a union field ("one value or one per unit"): report the member the value was meant
+    # for (the one whose type matched), not the first member pydantic tried
+    same = [e for e in errors if _field_path(e)[:len(field)] == field]
+    err = next((e for e in same if e["type"] not in _TYPE_MISMATCH), errors[0])
+    loc = ".".join(str(p) for p in _field_path(err))
     msg = err["msg"].removeprefix("Value error, ")
     if err["type"] == "extra_forbidden":
         msg = "unknown field" + (did_you_mean(tuple(err["loc"])) if err["loc"] else "")
@@ -272,8 +296,8 @@ def override_diff(path: str | Path, overrides, scenario: Scenario | None = None)
     except InputError:                          # only the overrides make it valid
         out = {}
         for assignment in overrides:
-            key, text = assignment.split("=", 1)
-            out[re.sub(r"\[(\d+)\]", r".\1", key.strip())] = yaml.safe_load(text) if text.strip() else None
+            _, parts, value = parse_override(assignment)
+            out[".".join(parts)] = value
         return out
     return {k: new.get(k) for k in sorted(set(base) | set(new))
             if k.split(".")[0] not in IDENTITY_FIELDS and base.get(k, ...) != new.get(k, ...)}

@@ -377,7 +377,7 @@ def _trim(fdm, ei: EntryInterface, alpha0: float, attitude_control: str) -> tupl
     loop p_s = K_μ(μ_cmd − μ) in ``shaped``; none in ``rcs``, whose jets stay off; the
     yaw loop r_s = K_β β in both). Position, velocity and α are the entry interface's.
     Returns (μ0, β0) in rad. Two passes (the rates in body axes depend on the attitude)."""
-    v, gam, psi = ei.speed_mps, math.radians(ei.flight_path_deg), math.radians(ei.heading_deg)
+    gam, psi = math.radians(ei.flight_path_deg), math.radians(ei.heading_deg)
     x = np.array([math.cos(gam) * math.cos(psi), math.cos(gam) * math.sin(psi), -math.sin(gam)])
     y = np.cross([0.0, 0.0, 1.0], x)
     y /= np.linalg.norm(y)

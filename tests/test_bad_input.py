@@ -150,6 +150,21 @@ def test_nan_and_inf_are_refused_at_the_schema(override, field, tmp_path, capsys
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("override, message", [
+    ("sensors.platform_imu.lever_arm_m=[1e300, 0, 0]", "sensors.platform_imu.lever_arm_m.0: Input should be less than or equal to 50"),
+    ("sensors.platform_imu.lever_arm_m=[16, 0, .nan]", "sensors.platform_imu.lever_arm_m.2: Input should be a finite number"),
+    ("sensors.acip.lever_arm_m=[0, 0, -60]", "sensors.acip.lever_arm_m.2: Input should be greater than or equal to -50"),
+    ("sensors.platform_imu.velocity_latency_ms=1e9", "sensors.platform_imu.velocity_latency_ms: Input should be less than or equal to 1000"),
+    ("sensors.platform_imu.time_tag_jitter_ms=[0.1, 20, 0.1]", "sensors.platform_imu.time_tag_jitter_ms.1: Input should be less than or equal to 10"),
+    ("sensors.platform_imu.time_tag_jitter_ms=-1", "sensors.platform_imu.time_tag_jitter_ms: Input should be greater than or equal to 0"),
+])
+def test_realism_fields_out_of_range_name_the_field(override, message, capsys):
+    """A lever arm outside the vehicle, a latency over 1 s, a jitter over 10 ms or below 0:
+    one line naming the field (not the union member pydantic tried)."""
+    err = _fails(capsys, ["validate", STS1_NOMINAL, "--set", override], STS1_NOMINAL, message)
+    assert "constrained" not in err and "tuple[" not in err
+
+
 def test_nan_in_a_scenario_file_is_refused(tmp_path, capsys):
     import yaml
     text = STS1_NOMINAL.read_text()

@@ -39,7 +39,6 @@ misalignments, noise, modes); every term zero → the interpolated truth exactly
 
 from __future__ import annotations
 
-from dataclasses import replace
 
 import numpy as np
 from numba import njit
@@ -50,7 +49,7 @@ from scipy.signal import lfilter, lfiltic
 from estimator.acip import AcipCalibration, TriadCalibration, thin
 from estimator.errors import InputError
 from estimator.records import AcipData
-from sim.schema import StrictModel
+from sim.schema import LeverArm, StrictModel
 
 G0 = 9.80665
 ARCSEC = np.pi / (180.0 * 3600.0)
@@ -81,7 +80,7 @@ class AcipSettings(StrictModel):
     saturate: bool = True
     clock_offset_ms: float = Field(37.0, ge=-1000.0, le=1000.0,
                                    description="ACIP tag = true time + offset (unknown to the processor)")
-    lever_arm_m: tuple[float, float, float] = Field(
+    lever_arm_m: LeverArm = Field(
         LEVER_ARM_M, description="accelerometer position in body axes from the CG, m "
                                  "(default: assumed near the CG, 0.5 m ahead and 0.5 m above)")
     rate_bias_sigma_pct_fs: float = Field(1.0, ge=0.0)
@@ -258,7 +257,7 @@ def simulate(settings: AcipSettings, truth, frames, seed: np.random.SeedSequence
     offset = settings.clock_offset_ms * 1e-3
     data = AcipData(t=t + offset, w_body=w_m, f_body=f_m, lever_arm_m=r)
     if settings.thin_to_hz is not None:
-        data = replace(thin(data, settings.thin_to_hz), lever_arm_m=r)   # thin() drops the attribute
+        data = thin(data, settings.thin_to_hz)
     errors = {
         "rate_bias": (cal.rate.bias, "rad/s"), "rate_scale_factor": (cal.rate.scale_factor, "1"),
         "rate_misalignment": (cal.rate.misalignment, "rad"),

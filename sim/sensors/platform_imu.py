@@ -81,16 +81,16 @@ Choices where the paper is silent (DESIGN.md "map, not cage"):
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 from numba import njit
-from pydantic import ConfigDict, Field, NonNegativeFloat, field_validator, model_validator
+from pydantic import ConfigDict, Field, field_validator, model_validator
 from scipy.spatial.transform import Rotation
 
 from estimator.errors import InputError
 from estimator.records import PlatformData, check_time_series
-from sim.schema import StrictModel
+from sim.schema import LeverArm, StrictModel
 
 G0 = 9.80665
 """Standard gravity, m/s², for µg and per-g units."""
@@ -115,6 +115,8 @@ TermName = Literal[tuple(TERMS)]
 
 Vec3 = tuple[float, float, float]
 PerUnit = Vec3 | list[Vec3]
+LatencyMs = Annotated[float, Field(ge=0.0, le=1000.0)]
+JitterMs = Annotated[float, Field(ge=0.0, le=10.0)]
 LEVER_ARM_M = (16.0, 0.0, -1.0)
 """Default platform position, body axes from the CG: the Shuttle's navigation base is in the
 forward avionics bay, ~16–17 m ahead of the entry CG and ~1 m above it (body z is down)."""
@@ -185,15 +187,15 @@ class PlatformImuSettings(_Section):
         None, description="nominal platform P relative to M50, intrinsic Z-Y-X angles "
                           "(C_M50_P = Rz·Ry·Rx); unset: entry-aligned from the first truth sample")
     navbase_pitch_deg: float = Field(10.6, ge=-90.0, le=90.0, description="IMU case nose-up on the nav base")
-    lever_arm_m: PerUnit = Field(
+    lever_arm_m: LeverArm | list[LeverArm] = Field(
         LEVER_ARM_M, description="platform (accelerometer) position in body axes from the CG, m: one "
                                  "[x, y, z] for every unit or one per unit; default the forward "
                                  "navigation base, 16 m ahead of and 1 m above the entry CG")
     # time tags
-    velocity_latency_ms: NonNegativeFloat | list[NonNegativeFloat] = Field(
+    velocity_latency_ms: LatencyMs | list[LatencyMs] = Field(
         20.0, description="the velocity sample tagged t was taken at t − latency (known: written "
                           "as velocity_latency_s on /imu/N); one value or one per unit")
-    time_tag_jitter_ms: NonNegativeFloat | list[NonNegativeFloat] = Field(
+    time_tag_jitter_ms: JitterMs | list[JitterMs] = Field(
         0.1, description="1σ of the white error of the true sampling instant of a unit's two "
                          "samples relative to their tag (unknown to the processor); one value or one per unit")
     # accelerometers
