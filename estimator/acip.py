@@ -193,6 +193,9 @@ def estimate_clock_offset(strapdown: StrapdownData, acip: AcipData, *, search_s:
     i = int(np.clip(np.argmax(c), 1, len(c) - 2))
     den = c[i - 1] - 2.0 * c[i] + c[i + 1]
     delta = (lags[i] + (0.5 * (c[i - 1] - c[i + 1]) / den if den < 0 else 0.0)) * dt
+    if not np.any(spline(t, 1)):
+        raise InputError("acip clock offset: the IMU body rates are constant, so they cannot fix "
+                         "the offset; give clock_offset_s")
     n = len(t)
     gain = np.ones(3)                               # 1 + k of the previous iteration
     A = np.zeros((3 * n, 7))                        # unknowns [δ, b (3), k (3)], the axes stacked
@@ -209,9 +212,6 @@ def estimate_clock_offset(strapdown: StrapdownData, acip: AcipData, *, search_s:
         delta += sol[0]
         gain = gain + sol[4:]
     resid = r - A @ sol
-    if not np.any(A[:, 0] != 0.0):
-        raise InputError("acip clock offset: the IMU body rates are constant, so they cannot fix "
-                         "the offset; give clock_offset_s")
     cov = np.linalg.pinv(A.T @ A)[0, 0]
     sigma = float(np.sqrt(resid @ resid / (3 * n - 7) * cov))
     if not np.isfinite(sigma) or sigma > 0.1 * search_s or abs(delta) > search_s:

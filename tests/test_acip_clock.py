@@ -86,7 +86,15 @@ def test_sts1_acip_lever_arm_transfer(sts1_truth):
     res = np.sqrt(np.mean((on.df - ref.df) ** 2, axis=0)) / MG
     term = np.sqrt(np.mean((off.df - ref.df) ** 2, axis=0)) / MG
     print(f"\nACIP at {r} m: lever-arm term rms {term.round(3)} mg, left after the transfer {res.round(4)} mg")
-    assert np.all((term >= 0.1) & (term <= 0.6)) and np.all(res <= 0.06 * term)
+    # the term against its closed-form size ω̇×r + ω×(ω×r) from the truth (an independent
+    # reference: the truth's rates, not the IMU spline the transfer uses), per axis
+    w = truth.w_body
+    w_dot = np.gradient(w, truth.t, axis=0)
+    closed = np.cross(w_dot, r) + np.cross(w, np.cross(w, r))
+    closed_rms = np.sqrt(np.mean(closed[(truth.t >= on.t[0]) & (truth.t <= on.t[-1])] ** 2, axis=0)) / MG
+    print(f"closed form from the truth: {closed_rms.round(3)} mg (relative difference {np.abs(term / closed_rms - 1).max():.1e})")
+    assert np.allclose(term, closed_rms, rtol=2e-5, atol=0)          # 0.14 / 0.37 / 0.23 mg, agree to 6e-6
+    assert np.all(res <= 0.05 * term)                                  # measured 0.007–0.022 of it
     assert np.array_equal(on.dw, ref.dw)
 
 
