@@ -162,9 +162,9 @@ def test_bad_settings_one_line_naming_the_field(override, needle):
 
 
 def test_latency_longer_than_the_flight_is_an_input_error():
-    truth = MOTION.truth(2.0, 20.0)
-    with pytest.raises(InputError, match=r"^sensors.platform_imu.velocity_latency_ms: 5000 ms leaves no downlist"):
-        pim.simulate(off(velocity_latency_ms=5000.0), truth, None, SEED)
+    truth = MOTION.truth(0.5, 20.0)          # one downlist tag (t = 0): any latency leaves none
+    with pytest.raises(InputError, match=r"^sensors.platform_imu.velocity_latency_ms: 100 ms leaves no downlist"):
+        pim.simulate(off(velocity_latency_ms=100.0), truth, None, SEED)
 
 
 # --- 2. time tags ----------------------------------------------------------------------------
