@@ -198,11 +198,10 @@ def cmd_estimate(args) -> int:
         blame = args.tracking if (args.tracking and str(exc).startswith("tracking")) else source
         raise InputError(f"{blame}: {exc}") from None
     elapsed = time.perf_counter() - start
+    from sim.score import residual_counts
     summary = {"file": str(source), "formulation": est.formulation, "iterations": est.iterations,
                "converged": est.converged, "timing": {"estimate_s": round(elapsed, 3)},
-               "residuals": {"offered": int(len(est.residuals.t)),
-                             "accepted": int(est.residuals.accepted.sum())},
-               "output": str(output)}
+               "residuals": residual_counts(est.residuals), "output": str(output)}
     with open_h5(source) as f:
         if "truth" in f:
             from sim.score import score_estimate
@@ -246,13 +245,12 @@ def score_file(path: Path, truth_path: Path, formulation: str | None = None) -> 
     import time
 
     import h5py
-    import numpy as np
     import yaml
     from estimator.estimate import Estimate
     from estimator.h5store import open_h5
     from estimator.records import StrapdownData
     from sim.scenario import Scenario
-    from sim.score import residual_counts, score_estimate, score_strapdown, score_terms
+    from sim.score import estimate_summary, score_strapdown
     from sim.sensors import SensorData
     from sim.truth import Truth
     start = time.perf_counter()
@@ -288,17 +286,12 @@ def score_file(path: Path, truth_path: Path, formulation: str | None = None) -> 
         formulation = formulation or (present[0] if present else None)
         if formulation is not None:
             est = Estimate.from_h5(f, formulation)
-            summary["formulation"] = est.formulation
-            summary.update(score_estimate(est, truth))
-            summary["iterations"] = est.iterations
-            summary["converged"] = est.converged
-            summary["residuals"] = residual_counts(est.residuals)
+            errors = bias = None
             if "sensor_errors" in f and "scenario_yaml" in f.attrs:
-                errors = SensorData.from_h5(f).errors
+                errors = SensorData.from_h5(f).errors.get("platform_imu", {})
                 scenario = Scenario.model_validate(yaml.safe_load(str(f.attrs["scenario_yaml"])))
-                unit = int(np.bincount(sd.unit[sd.unit > 0]).argmax()) if np.any(sd.unit > 0) else 0
-                bias = np.array([st.range_bias_m for st in scenario.sensors.tracking.stations])
-                summary["terms"] = score_terms(est, errors.get("platform_imu", {}), unit, bias)
+                bias = [st.range_bias_m for st in scenario.sensors.tracking.stations]
+            summary.update(estimate_summary(est, truth, sd, errors, bias))
     summary["timing"] = {"score_s": round(time.perf_counter() - start, 3)}
     summary["output"] = str(path)
     return summary

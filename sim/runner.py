@@ -18,7 +18,7 @@ from estimator.records import InitialState
 from sim.results import results_file
 from sim.scenario import Scenario
 from sim.estimation import estimator_options, initial_state
-from sim.score import residual_counts, score_estimate, score_strapdown, score_terms
+from sim.score import estimate_summary, preferred_unit, score_strapdown
 from sim.sensors import SensorData, sense
 from sim.truth import Truth, fly
 
@@ -97,14 +97,9 @@ def execute(scenario: Scenario, truth: Truth | None = None) -> RunResult:
         est = run_estimator(sd, sensors.tracking, initial,
                             EarthFrames(scenario.epoch_utc, scenario.dut1_s), options)
         clock["estimate_s"] = time.perf_counter() - mark
-        summary["formulation"] = est.formulation
-        summary.update(score_estimate(est, truth))
-        summary["iterations"] = est.iterations
-        summary["converged"] = est.converged
-        summary["residuals"] = residual_counts(est.residuals)
-        unit = int(np.bincount(sd.unit[sd.unit > 0]).argmax()) if np.any(sd.unit > 0) else 0
-        true_bias = np.array([st.range_bias_m for st in scenario.sensors.tracking.stations])
-        summary["terms"] = score_terms(est, sensors.errors.get("platform_imu", {}), unit, true_bias)
+        true_bias = [st.range_bias_m for st in scenario.sensors.tracking.stations]
+        summary.update(estimate_summary(est, truth, sd, sensors.errors.get("platform_imu", {}), true_bias))
+        unit = preferred_unit(sd)
         if scenario.feed_back_corrections and unit > 0:
             corrected = preprocess(sensors.imu, scenario.preprocess, corrections={unit: est.corrections()})
             summary["strapdown_corrected"] = score_strapdown(corrected.strapdown, truth)

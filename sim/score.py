@@ -67,6 +67,25 @@ def score_strapdown(strapdown: StrapdownData, truth: Truth) -> dict:
     return out
 
 
+def preferred_unit(strapdown: StrapdownData) -> int:
+    """The IMU unit that fed most strapdown samples (0 if none did)."""
+    unit = np.asarray(strapdown.unit)
+    return int(np.bincount(unit[unit > 0]).argmax()) if np.any(unit > 0) else 0
+
+
+def estimate_summary(est, truth: Truth, strapdown: StrapdownData, imu_errors: dict | None = None,
+                     true_range_bias_m=None) -> dict:
+    """The estimator's blocks of a run summary: ``formulation``, :func:`score_estimate`'s
+    ``bet``/``filter``, ``iterations``, ``converged``, ``residuals``, and — given the
+    sensors' drawn errors and the stations' true range biases — ``terms``."""
+    out = {"formulation": est.formulation, **score_estimate(est, truth),
+           "iterations": est.iterations, "converged": est.converged,
+           "residuals": residual_counts(est.residuals)}
+    if imu_errors is not None and true_range_bias_m is not None:
+        out["terms"] = score_terms(est, imu_errors, preferred_unit(strapdown), np.asarray(true_range_bias_m, float))
+    return out
+
+
 def residual_counts(res) -> dict:
     """The ``residuals`` block of a run summary: rows offered, accepted, rejected by reason."""
     return {"offered": int(len(res.t)), "accepted": int(res.accepted.sum()),
