@@ -246,6 +246,29 @@ def test_error_terms_vector_round_trip_and_validation():
 
 # ------------------------------------------------------------------ transition matrix
 
+def _central_difference(run, e, h):
+    """(E, 9) central difference of ``run``'s (r, v, C) at the epochs for the perturbation ``e``
+    (24+ error-state components: δr, δv, δθ, then the terms) of size ``h``."""
+    plus = run(e[0:3], e[3:6], e[6:9], e[9:])
+    minus = run(-e[0:3], -e[3:6], -e[6:9], -e[9:])
+    return np.concatenate([(plus[0] - minus[0]) / (2 * h), (plus[1] - minus[1]) / (2 * h),
+                           (plus[2] * minus[2].inv()).as_rotvec() / (2 * h)], axis=1)
+
+
+def _worst_relative(column, fd, name) -> float:
+    """Largest relative difference of a transition column (E, 9) from ``fd`` over the δr, δv,
+    δθ blocks; a block the difference leaves at zero must be exactly zero in Φ too."""
+    rel = 0.0
+    for b in range(3):
+        ref = np.linalg.norm(fd[:, 3 * b: 3 * b + 3], axis=1).max()
+        diff = np.linalg.norm(column[:, 3 * b: 3 * b + 3] - fd[:, 3 * b: 3 * b + 3], axis=1).max()
+        if ref == 0.0:
+            assert diff == 0.0, (name, b)
+        else:
+            rel = max(rel, diff / ref)
+    return rel
+
+
 def test_transition_matches_finite_differences_of_integrate(sts1):
     _, truth, frames = sts1
     sel = (truth.t >= 1500.0) & (truth.t <= 1800.0 + 1e-9)
@@ -282,19 +305,8 @@ def test_transition_matches_finite_differences_of_integrate(sts1):
     for j, h in enumerate(steps):
         e = np.zeros(24)
         e[j] = h
-        plus = run(e[0:3], e[3:6], e[6:9], e[9:])
-        minus = run(-e[0:3], -e[3:6], -e[6:9], -e[9:])
-        fd = np.concatenate([(plus[0] - minus[0]) / (2 * h), (plus[1] - minus[1]) / (2 * h),
-                             (plus[2] * minus[2].inv()).as_rotvec() / (2 * h)], axis=1)   # (E, 9)
-        rel = 0.0
-        for b in range(3):
-            ref = np.linalg.norm(fd[:, 3 * b: 3 * b + 3], axis=1).max()
-            diff = np.linalg.norm(Phi[:, 3 * b: 3 * b + 3, j] - fd[:, 3 * b: 3 * b + 3], axis=1).max()
-            if ref == 0.0:
-                assert diff == 0.0, (names[j], b)
-            else:
-                rel = max(rel, diff / ref)
-        worst.append(rel)
+        fd = _central_difference(run, e, h)
+        worst.append(_worst_relative(Phi[:, :, j], fd, names[j]))
     print("\ntransition vs central differences of integrate (300 s, 10 Hz, 1 Hz epochs), "
           "worst relative per column: " + ", ".join(f"{n} {x:.1e}" for n, x in zip(names, worst)))
     assert max(worst) <= 1e-3
@@ -458,21 +470,10 @@ def test_per_unit_transition_matches_finite_differences_of_integrate(sts1):
     for j, h in enumerate(steps):
         e = np.zeros(39)
         e[j] = h
-        plus = run(e[0:3], e[3:6], e[6:9], e[9:])
-        minus = run(-e[0:3], -e[3:6], -e[6:9], -e[9:])
-        fd = np.concatenate([(plus[0] - minus[0]) / (2 * h), (plus[1] - minus[1]) / (2 * h),
-                             (plus[2] * minus[2].inv()).as_rotvec() / (2 * h)], axis=1)   # (E, 9)
+        fd = _central_difference(run, e, h)
         if j >= 24:
             assert not fd[before].any(), names[j]              # integrate agrees: no effect before
-        rel = 0.0
-        for b in range(3):
-            ref = np.linalg.norm(fd[:, 3 * b: 3 * b + 3], axis=1).max()
-            diff = np.linalg.norm(Phi[:, 3 * b: 3 * b + 3, j] - fd[:, 3 * b: 3 * b + 3], axis=1).max()
-            if ref == 0.0:
-                assert diff == 0.0, (names[j], b)
-            else:
-                rel = max(rel, diff / ref)
-        worst.append(rel)
+        worst.append(_worst_relative(Phi[:, :, j], fd, names[j]))
     print(f"\nper-unit transition vs central differences (300 s, 10 Hz, 1 Hz epochs, 0.5 s sub-steps, "
           f"switch at t = {t[ks]:.1f} s), worst relative per column: "
           + ", ".join(f"{n} {x:.1e}" for n, x in zip(names, worst)))
