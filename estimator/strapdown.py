@@ -229,6 +229,17 @@ def _rates(qw, qx, qy, qz, rx, ry, rz, wx, wy, wz, fx, fy, fz, Cmp, T, has_terms
     return dqw, dqx, dqy, dqz, gx + ax, gy + ay, gz + az, ax, ay, az, px, py, pz
 
 
+@njit(cache=True, inline="always")
+def _record(k, rx, ry, rz, vx, vy, vz, qw, qx, qy, qz, a1, r_out, v_out, q_out, a_out, fp_out):
+    """Sample k of the outputs: the state and, from its rates a1, the M50 acceleration and
+    the platform-axis specific force."""
+    r_out[k, 0], r_out[k, 1], r_out[k, 2] = rx, ry, rz
+    v_out[k, 0], v_out[k, 1], v_out[k, 2] = vx, vy, vz
+    q_out[k, 0], q_out[k, 1], q_out[k, 2], q_out[k, 3] = qw, qx, qy, qz
+    a_out[k, 0], a_out[k, 1], a_out[k, 2] = a1[7], a1[8], a1[9]
+    fp_out[k, 0], fp_out[k, 1], fp_out[k, 2] = a1[10], a1[11], a1[12]
+
+
 @njit(cache=True)
 def _integrate_kernel(t, w, f, r0, v0, q0, Cmp_u, T_u, has_terms_u, unit, Cg, degree,
                       r_out, v_out, q_out, a_out, fp_out):
@@ -274,26 +285,10 @@ def _integrate_kernel(t, w, f, r0, v0, q0, Cmp_u, T_u, has_terms_u, unit, Cg, de
             fmy += lw[i] * f[j0 + i, 1]
             fmz += lw[i] * f[j0 + i, 2]
 
-        r_out[k, 0] = rx
-        r_out[k, 1] = ry
-        r_out[k, 2] = rz
-        v_out[k, 0] = vx
-        v_out[k, 1] = vy
-        v_out[k, 2] = vz
-        q_out[k, 0] = qw
-        q_out[k, 1] = qx
-        q_out[k, 2] = qy
-        q_out[k, 3] = qz
-
         # classical RK4 (Savage 2007 §7.1; Titterton & Weston 2004 §11.2), q, r, v together
         a1 = _rates(qw, qx, qy, qz, rx, ry, rz, w[k, 0], w[k, 1], w[k, 2],
                     f[k, 0], f[k, 1], f[k, 2], Cmp, T, has_terms, Cg, degree)
-        a_out[k, 0] = a1[7]
-        a_out[k, 1] = a1[8]
-        a_out[k, 2] = a1[9]
-        fp_out[k, 0] = a1[10]
-        fp_out[k, 1] = a1[11]
-        fp_out[k, 2] = a1[12]
+        _record(k, rx, ry, rz, vx, vy, vz, qw, qx, qy, qz, a1, r_out, v_out, q_out, a_out, fp_out)
         hh = 0.5 * h
         a2 = _rates(qw + hh * a1[0], qx + hh * a1[1], qy + hh * a1[2], qz + hh * a1[3],
                     rx + hh * vx, ry + hh * vy, rz + hh * vz,
@@ -336,24 +331,9 @@ def _integrate_kernel(t, w, f, r0, v0, q0, Cmp_u, T_u, has_terms_u, unit, Cg, de
     Cmp = Cmp_u[u]
     T = T_u[u]
     has_terms = has_terms_u[u]
-    r_out[k, 0] = rx
-    r_out[k, 1] = ry
-    r_out[k, 2] = rz
-    v_out[k, 0] = vx
-    v_out[k, 1] = vy
-    v_out[k, 2] = vz
-    q_out[k, 0] = qw
-    q_out[k, 1] = qx
-    q_out[k, 2] = qy
-    q_out[k, 3] = qz
     a1 = _rates(qw, qx, qy, qz, rx, ry, rz, w[k, 0], w[k, 1], w[k, 2],
                 f[k, 0], f[k, 1], f[k, 2], Cmp, T, has_terms, Cg, degree)
-    a_out[k, 0] = a1[7]
-    a_out[k, 1] = a1[8]
-    a_out[k, 2] = a1[9]
-    fp_out[k, 0] = a1[10]
-    fp_out[k, 1] = a1[11]
-    fp_out[k, 2] = a1[12]
+    _record(k, rx, ry, rz, vx, vy, vz, qw, qx, qy, qz, a1, r_out, v_out, q_out, a_out, fp_out)
 
 
 def _check_unit_index(unit_index, n) -> np.ndarray:
