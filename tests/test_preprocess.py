@@ -20,6 +20,7 @@ from estimator.errors import InputError
 from estimator.preprocess import (Corrections, PreprocessOptions, PreprocessWarning,
                                   preprocess, screen_platform)
 from estimator.records import PlatformData
+from sim.sensors.platform_imu import ERRORS_OFF
 from synthetic_imu import Motion, make_platform, platform_to_body
 
 MG = 9.80665e-3
@@ -319,9 +320,7 @@ def test_deterministic():
 
 REVERSALS = (710.0, 1300.0, 1590.0, 1780.0, 1895.0)
 AT_CG = dict(lever_arm_m=[0.0, 0.0, 0.0])       # the method's own truncation, no lever-arm transfer
-ALL_OFF = dict(time_tag_jitter_ms=0.0, accel_bias_ug=0.0, accel_scale_factor_ppm=0.0, accel_noise_ug=0.0, velocity_quantum_cm_s=0.0,
-               gyro_bias_deg_h=0.0, gyro_g_sensitive_deg_h_g=0.0, gyro_g2_sensitive_deg_h_g2=0.0,
-               misalignment_arcsec=0.0, resolver_quantum_arcsec=0.0, resolver_noise_arcsec=0.0)
+ALL_OFF = ERRORS_OFF
 STS1_QUIET = (460.0, 490.0)        # the paper's Fig. 7 stretch: 10–40 s after the start, high altitude
 
 

@@ -87,12 +87,8 @@ def _errors_off_strapdown(scenario, truth):
     from sim.sensors.platform_imu import simulate
     from estimator.preprocess import PreprocessOptions, PreprocessWarning, preprocess
 
-    off = dict(accel_bias_ug=0.0, accel_scale_factor_ppm=0.0, accel_noise_ug=0.0,
-               velocity_quantum_cm_s=0.0, gyro_bias_deg_h=0.0, gyro_g_sensitive_deg_h_g=0.0,
-               gyro_g2_sensitive_deg_h_g2=0.0, gyro_random_drift_deg_rt_h=0.0,
-               misalignment_arcsec=0.0, resolver_quantum_arcsec=0.0, resolver_noise_arcsec=0.0,
-               time_tag_jitter_ms=0.0)            # lever arm and known latency stay on
-    settings = scenario.sensors.platform_imu.model_copy(update=off)
+    from sim.sensors.platform_imu import ERRORS_OFF
+    settings = scenario.sensors.platform_imu.model_copy(update=ERRORS_OFF)   # lever arm, latency on
     records = simulate(settings, truth, None, np.random.SeedSequence(1))[0]
     with warnings.catch_warnings():
         warnings.simplefilter("error", PreprocessWarning)

@@ -109,6 +109,12 @@ TERMS: dict[str, tuple[float, str]] = {
     "gyro_g2_sensitive_deg_h_g2": (DEG_H / G0 ** 2, "deg/h/g^2"),  # → (rad/s)/(m/s²)²
     "misalignment_arcsec": (ARCSEC, "arcsec"),                 # → rad
 }
+ERRORS_OFF = {name: 0.0 for name in (*TERMS, "accel_noise_ug", "velocity_quantum_cm_s",
+                                      "gyro_random_drift_deg_rt_h", "resolver_quantum_arcsec",
+                                      "resolver_noise_arcsec", "time_tag_jitter_ms")}
+"""``model_copy(update=ERRORS_OFF)``: every sensor error zero — the Table 1 terms, noise,
+quantization and the unknown time-tag jitter. The geometry, the lever arm and the known
+velocity latency stay (the processor is told them)."""
 TABLE1_CALIBRATED = {"accel_bias_ug": 10.0, "gyro_bias_deg_h": 0.022}
 TABLE1_UNCALIBRATED = {"accel_bias_ug": 50.0, "gyro_bias_deg_h": 0.035}
 TermName = Literal[tuple(TERMS)]

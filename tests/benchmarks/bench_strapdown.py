@@ -26,12 +26,10 @@ from scipy.spatial.transform import Rotation
 from estimator.frames import EarthFrames, enu_from_ecef_matrix, geodetic_to_ecef
 from estimator.preprocess import PreprocessOptions, preprocess
 from estimator.strapdown import integrate, transition
+from sim.sensors.platform_imu import ERRORS_OFF
 
 ROOT = Path(__file__).resolve().parents[2]
-OFF = dict(accel_bias_ug=0.0, accel_scale_factor_ppm=0.0, accel_noise_ug=0.0,
-           velocity_quantum_cm_s=0.0, gyro_bias_deg_h=0.0, gyro_g_sensitive_deg_h_g=0.0,
-           gyro_g2_sensitive_deg_h_g2=0.0, gyro_random_drift_deg_rt_h=0.0,
-           misalignment_arcsec=0.0, resolver_quantum_arcsec=0.0, resolver_noise_arcsec=0.0)
+OFF = ERRORS_OFF
 
 
 def best(fn, repeat):

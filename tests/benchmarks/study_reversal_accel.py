@@ -32,31 +32,20 @@ from sim.guidance import Guidance
 from sim.scenario import load_scenario
 from sim.score import DEG, G0_MPS2, strapdown_errors
 from sim.sensors import seeds
-from sim.sensors.platform_imu import simulate
+from sim.sensors.platform_imu import ERRORS_OFF, simulate
 from sim.truth import fly
 
 ROOT = Path(__file__).resolve().parents[2]
 NOMINAL = ROOT / "scenarios" / "sts1_nominal.yaml"
 RCS = ROOT / "scenarios" / "sts1_rcs.yaml"
-ERROR_UNITS = ("_ug", "_ppm", "_arcsec", "_deg_h", "_deg_h_g", "_deg_h_g2", "_deg_rt_h", "_cm_s")
-"""Suffixes of the platform IMU's error-term fields (zeroed for "errors off")."""
-GEOMETRY = ("refsmmat_euler_zyx_deg", "navbase_pitch_deg")
 MANOEUVRE_S = (-5.0, 45.0)
 MG = 1e-3 * G0_MPS2
 
 
-UNKNOWN_TIMING = ("time_tag_jitter_ms",)
-"""Timing errors the processor is not told (zeroed too; the lever arm and the known
-velocity latency are geometry and metadata: they stay, and the preprocessor corrects them)."""
-
-
 def errors_off(imu_settings):
-    """The scenario's platform IMU settings with every error term zeroed."""
-    off = {name: 0.0 for name, field in type(imu_settings).model_fields.items()
-           if name not in GEOMETRY and name.endswith(ERROR_UNITS)
-           and (field.annotation in (float, float | None))}
-    off.update({name: 0.0 for name in UNKNOWN_TIMING})
-    return imu_settings.model_copy(update=off)
+    """The scenario's platform IMU settings with every sensor error zeroed (the lever arm
+    and the known latency stay: the preprocessor corrects them)."""
+    return imu_settings.model_copy(update=ERRORS_OFF)
 
 
 def quiescent(t: np.ndarray, scenario) -> np.ndarray:
