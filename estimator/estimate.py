@@ -123,8 +123,11 @@ class Estimate:
     """The IMU unit whose error terms ``terms`` are (the one that fed most samples)."""
     terms_by_unit: dict = field(default_factory=dict)
     """unit → terms like ``terms``, when several units fed the data (hybrid: a block each)."""
-    history: list[float] = field(default_factory=list)
-    """Per iteration, the largest smoothed initial-state/term correction in units of its σ."""
+    history: list[dict] = field(default_factory=list)
+    """Per iteration: ``iteration``, ``cost`` (MAP cost of that iteration's nominal),
+    ``max_correction_sigma`` (largest smoothed initial-state/term correction in units of its
+    σ), ``rows_in_cost``, and when a step was taken ``step`` (its length) and
+    ``cost_after_step``."""
     options_json: str = "{}"
 
     def to_h5(self, parent: h5py.Group) -> h5py.Group:

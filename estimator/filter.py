@@ -25,9 +25,16 @@ Classical Inertial Formulation"):
 
 Noise model (what the scenario states, nothing inflated): accelerometer noise as a
 velocity random walk; the 1-count velocity quantization as a white, non-accumulating
-velocity error (σ = q/√12, DESIGN.md) whose integral random-walks the position; the
-resolver errors as a white attitude error on the output (they cancel in C_M50_b·f_b);
-optional angle random walk. The white terms are added to the reported covariance.
+velocity error (σ = q/√12, DESIGN.md) whose integral random-walks the position and which
+adds to the range-rate noise; the resolver errors as a white attitude error on the output
+(they cancel in C_M50_b·f_b), full 3×3 through the gimbal geometry and scaled by the
+preprocessor's noise gain; optional angle random walk. The white terms are added to the
+reported covariance.
+
+Iteration: damped Gauss–Newton on the MAP cost (prior + measurement terms,
+:func:`map_cost`): each smoothed correction is applied with the largest step length that
+does not increase the cost; an unconverged result is the last nominal plus its own
+correction (each correction carried once). ``history`` holds the cost per iteration.
 """
 
 from __future__ import annotations
@@ -39,13 +46,14 @@ from typing import Literal
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 from scipy.spatial.transform import Rotation
 
 from estimator import measurements as meas
 from estimator.errors import InputError
 from estimator.estimate import Estimate, Residuals, StateHistory
 from estimator.frames import EarthFrames
+from estimator.gimbals import resolver_attitude_covariance
 from estimator.gravity import gravitation_m50
 from estimator.records import InitialState, StrapdownData, Tracking
 from estimator.strapdown import N_NAV, ErrorTerms, integrate, transition
@@ -57,7 +65,6 @@ FORMULATIONS = ("hybrid", "classical", "classical_no_misalignment")
 TERM_NAMES = ("gyro_bias", "accel_bias", "accel_scale", "gyro_g_sensitive", "gyro_g2_sensitive")
 """The error-term blocks, in the order of :class:`estimator.strapdown.ErrorTerms`."""
 
-Vec3 = tuple[float, float, float]
 
 
 class EstimatorOptions(BaseModel):
@@ -86,14 +93,18 @@ class EstimatorOptions(BaseModel):
     prior_accel_scale_ppm: float | None = Field(None, ge=0.0)
     prior_gyro_g_sensitive_deg_h_g: float | None = Field(None, ge=0.0)
     prior_gyro_g2_sensitive_deg_h_g2: float | None = Field(None, ge=0.0)
-    prior_range_bias_m: float | None = Field(None, ge=0.0, description="per station; 0: not estimated")
+    prior_range_bias_m: float | list[float] | None = Field(
+        None, description="range-bias 1σ: one value for every station or a list in "
+        "/tracking/stations order; 0: that station's bias is not estimated")
     accel_noise_ug: float | None = Field(None, ge=0.0, description="1σ of the 1-s average acceleration (VRW)")
     gyro_random_drift_deg_rt_h: float | None = Field(None, ge=0.0, description="angle random walk")
     velocity_quantum_mps: float | None = Field(None, ge=0.0, description="accumulator count (white velocity error)")
     downlist_interval_s: float | None = Field(None, gt=0.0, description="platform sample spacing")
-    attitude_noise_arcsec: Vec3 | None = Field(
-        None, description="white attitude error of the resolver attitude, body axes "
-        "(20″ quantization + 12″ noise per gimbal; outer and inner roll both act about x)")
+    resolver_sigma_arcsec: float | None = Field(
+        None, ge=0.0, description="1σ white error of each gimbal resolver (quantization and "
+        "noise: √(q²/12 + σ_n²)); mapped onto the attitude through the gimbal geometry")
+    navbase_pitch_deg: float | None = Field(None, ge=-90.0, le=90.0,
+                                            description="IMU case nose-up on the navigation base")
     gate_sigma: float = Field(5.0, gt=0.0, description="reject a measurement beyond this many σ of its innovation")
     gate_arm_position_sigma_m: float = Field(100.0, gt=0.0, description="gating starts once the "
                                              "position σ (largest axis) is below this")
@@ -102,6 +113,24 @@ class EstimatorOptions(BaseModel):
         """Every unset (None) sensor field from ``defaults``, else :data:`SENSOR_DEFAULTS`."""
         update = {k: defaults.get(k, v) for k, v in SENSOR_DEFAULTS.items() if getattr(self, k) is None}
         return self.model_copy(update=update) if update else self
+
+    @field_validator("prior_range_bias_m")
+    @classmethod
+    def _non_negative(cls, value):
+        values = value if isinstance(value, list) else [value]
+        if any(v is not None and not v >= 0.0 for v in values):
+            raise ValueError("must be ≥ 0")
+        return value
+
+    def range_bias_sigmas(self, n_stations: int) -> np.ndarray:
+        """The a-priori range-bias 1σ of each station (m)."""
+        value = self.prior_range_bias_m
+        if isinstance(value, list):
+            if len(value) != n_stations:
+                raise InputError(f"estimate.prior_range_bias_m: {len(value)} values for "
+                                 f"{n_stations} stations")
+            return np.asarray(value, float)
+        return np.full(n_stations, float(value))
 
     def term_sigmas(self) -> dict[str, float]:
         """A-priori 1σ of each error-term block, SI."""
@@ -117,7 +146,7 @@ SENSOR_DEFAULTS = {
     "prior_accel_scale_ppm": 100.0, "prior_gyro_g_sensitive_deg_h_g": 0.025,
     "prior_gyro_g2_sensitive_deg_h_g2": 0.025, "prior_range_bias_m": 10.0, "accel_noise_ug": 5.0,
     "gyro_random_drift_deg_rt_h": 0.0, "velocity_quantum_mps": 0.01, "downlist_interval_s": 1.0,
-    "attitude_noise_arcsec": (18.9, 13.3, 13.3)}
+    "resolver_sigma_arcsec": 13.3, "navbase_pitch_deg": 10.6}
 """Table 1 (calibrated) values of the sensor fields, for flight data with no better knowledge."""
 
 
@@ -181,8 +210,8 @@ def build_layout(options: EstimatorOptions, n_stations: int, range_stations,
             for axis in "xyz":
                 names.append(f"{name}_{axis}" if len(units) == 1 else f"{name}_imu{unit}_{axis}")
                 full.append(N_NAV + 15 * u + 3 * b + axis_index(axis))
-    stations = np.array(sorted(set(int(s) for s in range_stations)), int) \
-        if options.prior_range_bias_m > 0 else np.zeros(0, int)
+    bias_sigma = options.range_bias_sigmas(n_stations)
+    stations = np.array(sorted(set(int(s) for s in range_stations if bias_sigma[int(s)] > 0)), int)
     offset = N_NAV + 15 * len(units)
     for s in stations:
         names.append(f"range_bias_{s}")
@@ -282,7 +311,7 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     kinds = np.asarray(tracking.kind, dtype=str)[rows]
     stations = np.asarray(tracking.station, int)[rows]
     z = np.asarray(tracking.value, float)[rows]
-    sigma = np.asarray(tracking.sigma, float)[rows]
+    sigma = measurement_sigma(kinds, np.asarray(tracking.sigma, float)[rows], options)
     dt_row = t_m[rows] - t[j]
 
     # hybrid: one error-term block per IMU unit that fed the data (a unit switch changes
@@ -304,70 +333,96 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     n = layout.n
     term_sig = options.term_sigmas()
 
-    # a-priori values (kept fixed across iterations: MAP Gauss–Newton) and the nominal's
+    # a-priori values (kept fixed across iterations: MAP Gauss–Newton)
     r_prior, v_prior, R_prior = initial.r_m50.copy(), initial.v_m50.copy(), inputs.q0_prior
-    r0, v0, R0 = r_prior.copy(), v_prior.copy(), R_prior
-    terms = np.zeros((U, 15))
-    bias = np.zeros(layout.n_stations)
     # platform orientation in M50 implied by the initial attitude (fixed relation to q0)
     R_x0_P = (inputs.q0_prior.inv() * Rotation.from_matrix(np.asarray(strapdown.C_platform_m50).T))
     P0_full = np.concatenate([np.full(3, options.prior_position_m ** 2),
                               np.full(3, options.prior_velocity_mps ** 2),
                               np.full(3, (options.prior_attitude_arcsec * ARCSEC) ** 2),
                               *[np.full(3, term_sig[name] ** 2) for _ in units for name in TERM_NAMES],
-                              np.full(layout.n_stations, options.prior_range_bias_m ** 2)])
+                              options.range_bias_sigmas(layout.n_stations) ** 2])
     P0 = np.diag(P0_full[layout.full_index])
 
-    history: list[float] = []
+    history: list[dict] = []
     postfit_reject = np.zeros(len(rows), bool)
     converged = False
     Qs = _process_noise(t[epoch_index], layout, options)      # the same every iteration
     R_P_b = Rotation.from_quat(strapdown.q_platform_body[first], scalar_first=True)
     if unit_index is None:
         unit_index = np.zeros(len(t), np.int64)        # U = 1: the same arithmetic as no index
-    nominal = None
-    for iteration in range(1, options.max_iterations + 1):
-        C_mp = (R0 * R_x0_P).as_matrix()
-        if nominal is None and U > 1:                  # the attitude where later units take over
-            nominal = integrate(t, inputs.w_x, inputs.f_x, r0, v0, R0.as_quat(scalar_first=True), frames,
-                                gravity_degree=options.gravity_degree)
+
+    def nominal_at(point: InitialPoint, previous):
+        """The nominal integrated from ``point`` and the platform of each unit in M50."""
+        C_mp = (point.R0 * R_x0_P).as_matrix()
+        if previous is None and U > 1:                 # the attitude where later units take over
+            previous = integrate(t, inputs.w_x, inputs.f_x, point.r0, point.v0,
+                                 point.R0.as_quat(scalar_first=True), frames,
+                                 gravity_degree=options.gravity_degree)
         # each later unit's platform in M50: the body attitude where it takes over times its
         # resolver attitude there (from the previous nominal; the terms are small, so an
         # arcminute here is immaterial)
-        C_mps = np.stack([C_mp] + [(Rotation.from_quat(nominal.q[j_u], scalar_first=True) * R_P_b[u].inv())
+        C_mps = np.stack([C_mp] + [(Rotation.from_quat(previous.q[j_u], scalar_first=True) * R_P_b[u].inv())
                                    .as_matrix() for u, j_u in enumerate(first) if u > 0])
-        nominal = integrate(t, inputs.w_x, inputs.f_x, r0, v0, R0.as_quat(scalar_first=True), frames,
-                            C_m50_platform=C_mps, terms=[ErrorTerms.from_vector(x) for x in terms],
-                            gravity_degree=options.gravity_degree, unit_index=unit_index)
+        nom = integrate(t, inputs.w_x, inputs.f_x, point.r0, point.v0, point.R0.as_quat(scalar_first=True),
+                        frames, C_m50_platform=C_mps, terms=[ErrorTerms.from_vector(x) for x in point.terms],
+                        gravity_degree=options.gravity_degree, unit_index=unit_index)
+        return nom, C_mps
+
+    def prior_offset(point: InitialPoint) -> np.ndarray:
+        """Prior mean − ``point`` in error-state coordinates (active states)."""
+        full0 = np.concatenate([r_prior - point.r0, v_prior - point.v0, (R_prior * point.R0.inv()).as_rotvec(),
+                                -point.terms.ravel(), -point.bias])
+        return full0[layout.full_index]
+
+    def residuals_at(nom, point: InitialPoint) -> np.ndarray:
+        return _linearize_rows(nom, j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout)[0]
+
+    point = InitialPoint(r_prior.copy(), v_prior.copy(), R_prior, np.zeros((U, 15)), np.zeros(layout.n_stations))
+    nominal, C_mps = nominal_at(point, None)
+    P0_diag = np.diag(P0)
+    for iteration in range(1, options.max_iterations + 1):
         Phi_nn, Phi_ne = transition(nominal, C_mps, epoch_index, frames,
                                     max_step_s=options.transition_step_s,
                                     gravity_degree=options.gravity_degree, unit_index=unit_index)
         Fs = _full_transitions(Phi_nn, Phi_ne, layout)
-        y_pre, H = _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames,
+        y_pre, H = _linearize_rows(nominal, j, dt_row, kinds, stations, z, point.bias, geometry, frames,
                                    layout)
-        x0 = np.zeros(n)
-        full0 = np.concatenate([r_prior - r0, v_prior - v0, (R_prior * R0.inv()).as_rotvec(),
-                                -terms.ravel(), -bias])
-        x0[:] = full0[layout.full_index]
+        x0 = prior_offset(point)
         forward = _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options,
                            layout)
         kf, Xs, Ps, innov, nis, accepted, reason = forward
         xs, Pss, _, _ = kf.rts_smoother(Xs, Ps, Fs, Qs)
         dx0 = xs[0, :, 0]
         ratio = float(np.max(np.abs(dx0) / np.sqrt(np.diag(Pss[0]))))
-        history.append(ratio)
         postfit = y_pre - np.einsum("ri,ri->r", H, xs[row_epoch, :, 0])
+        in_cost = ~postfit_reject          # every row this iteration offers (gated ones too)
+        cost = map_cost(x0, P0_diag, y_pre, sigma, in_cost)
+        step = {"iteration": iteration, "cost": cost, "max_correction_sigma": ratio,
+                "rows_in_cost": int(in_cost.sum())}
+        history.append(step)
         if ratio < options.convergence_sigma:
             converged = True
             break
-        # apply the smoothed correction at t0, re-integrate, re-linearize
+        if iteration == options.max_iterations:
+            break        # unconverged: the result is this nominal ⊕ this correction (applied once)
+        # damped Gauss–Newton: the largest step α·dx0 (α = 1, ½, ¼ …) that does not increase
+        # the MAP cost on the same rows; the nominal is re-integrated there and re-linearized
         full = np.zeros(layout.full_n)
         full[layout.full_index] = dx0
-        r0 = r0 + full[0:3]
-        v0 = v0 + full[3:6]
-        R0 = Rotation.from_rotvec(full[6:9]) * R0
-        terms = terms + full[N_NAV:layout.bias_offset].reshape(U, 15)
-        bias = bias + full[layout.bias_offset:]
+        for alpha in LINE_SEARCH_STEPS:
+            trial = point.moved(alpha * full, layout)
+            trial_nominal, trial_C = nominal_at(trial, nominal)
+            trial_cost = map_cost(prior_offset(trial), P0_diag, residuals_at(trial_nominal, trial),
+                                  sigma, in_cost)
+            if trial_cost <= cost:
+                break
+        else:
+            step["step"] = 0.0
+            break        # no step lowers the cost: stop (not converged) rather than climb
+        step["step"] = alpha
+        step["cost_after_step"] = trial_cost
+        point, nominal, C_mps = trial, trial_nominal, trial_C
         postfit_reject = np.abs(postfit) > options.gate_sigma * sigma
         postfit_reject &= accepted | (reason == "post-fit")
 
@@ -375,8 +430,61 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
                           innovation=innov, nis=nis, postfit=postfit, accepted=accepted,
                           reason=reason)
     C_unit = list(C_mps)
-    return _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, terms, bias,
-                   C_unit, strapdown, residuals, iteration, converged, history, dominant)
+    return _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, point.terms,
+                   point.bias, C_unit, strapdown, residuals, iteration, converged, history, dominant)
+
+
+LINE_SEARCH_STEPS = (1.0, 0.5, 0.25, 0.125, 0.0625, 0.03125)
+"""Step lengths tried, in order, for the damped Gauss–Newton update."""
+
+
+@dataclass(frozen=True)
+class InitialPoint:
+    """Where the nominal starts: r0, v0, C_M50_X(t0), the error terms (U, 15) and the
+    station range biases — the parameters the iteration moves."""
+
+    r0: np.ndarray
+    v0: np.ndarray
+    R0: Rotation
+    terms: np.ndarray
+    bias: np.ndarray
+
+    def moved(self, full: np.ndarray, layout: StateLayout) -> "InitialPoint":
+        """This point plus a correction in full error-state coordinates (C = exp([δθ×])·C)."""
+        U = self.terms.shape[0]
+        return InitialPoint(self.r0 + full[0:3], self.v0 + full[3:6], Rotation.from_rotvec(full[6:9]) * self.R0,
+                            self.terms + full[N_NAV:layout.bias_offset].reshape(U, 15),
+                            self.bias + full[layout.bias_offset:])
+
+
+def map_cost(prior_offset: np.ndarray, prior_variance: np.ndarray, residuals: np.ndarray,
+             sigma: np.ndarray, rows: np.ndarray) -> float:
+    """MAP cost of a nominal (no process noise along it): Σ (x̂⁻ − x)²/σ₀² over the active
+    states (P0 is diagonal) + Σ (z − h(x))²/σ² over ``rows`` — what each damped
+    Gauss–Newton step must not increase (Bell 1994, the iterated Kalman smoother as
+    Gauss–Newton; the step length by backtracking, Nocedal & Wright §3.1)."""
+    return float(np.sum(prior_offset ** 2 / prior_variance)
+                 + np.sum((residuals[rows] / sigma[rows]) ** 2))
+
+
+def attitude_noise_body(strapdown: StrapdownData, index: np.ndarray, options: EstimatorOptions) -> np.ndarray:
+    """(E, 3, 3) body-axis covariance of the white resolver error in the attitude at the
+    samples ``index``: the gimbal geometry's full 3×3 (:mod:`estimator.gimbals`, at the
+    fitted gimbal attitude) times the preprocessor's noise gain there (its smoothing and
+    interpolation response; 1 when the data do not say)."""
+    W = resolver_attitude_covariance(strapdown.q_platform_body[index], math.radians(options.navbase_pitch_deg),
+                                     options.resolver_sigma_arcsec * ARCSEC)
+    if strapdown.attitude_noise_gain is not None:
+        W = W * np.asarray(strapdown.attitude_noise_gain, float)[index, None, None]
+    return W
+
+
+def measurement_sigma(kinds: np.ndarray, sigma: np.ndarray, options: EstimatorOptions) -> np.ndarray:
+    """The σ of each row the filter uses: the radar's, and for range rate also the white
+    velocity (quantization) error of the nominal, q/√12 per axis along the unit line of
+    sight (∂ρ̇/∂v has unit norm)."""
+    sig_q = options.velocity_quantum_mps / math.sqrt(12.0)
+    return np.where(kinds == "range_rate", np.hypot(sigma, sig_q), sigma)
 
 
 def _full_transitions(Phi_nn, Phi_ne, layout: StateLayout) -> np.ndarray:
@@ -514,7 +622,7 @@ def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, term
     t_e = nominal.t[epoch_index]
     R_nom = Rotation.from_quat(nominal.q[epoch_index], scalar_first=True)
     sig_q = options.velocity_quantum_mps / math.sqrt(12.0)
-    W_body = np.diag((np.asarray(options.attitude_noise_arcsec) * ARCSEC) ** 2)
+    W_body = attitude_noise_body(strapdown, epoch_index, options)
     C_x_b = inputs.C_x_body[epoch_index] if inputs.C_x_body is not None else None
 
     def history_of(X, P) -> StateHistory:

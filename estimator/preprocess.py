@@ -51,7 +51,7 @@ from estimator.errors import InputError
 from estimator.records import PlatformData, StrapdownData
 from estimator.redundancy import SelectionReport, UnitSeries, combine_units
 from estimator.screening import SampleReport, screen
-from estimator.smoothing import adaptive_smooth, auto_smooth, gcv_smooth
+from estimator.smoothing import adaptive_smooth, auto_smooth, gcv_smooth, value_noise_gain
 
 ARCSEC = np.pi / (180.0 * 3600.0)
 DEG_PER_HOUR = np.pi / (180.0 * 3600.0)
@@ -274,6 +274,7 @@ class PlatformFit:
                           else np.zeros(3))
         self.latency_s = float(data.velocity_latency_s) if options.velocity_latency == "apply" else 0.0
         self.max_pitch_deg = float(np.degrees(np.max(np.abs(r_pb.as_euler("ZYX")[:, 1]))))
+        self.attitude_bandwidth_s = np.zeros(len(t))
         if options.attitude_path == "rotation":
             if mode != "interpolate":
                 r_pb = self._smooth_rotations(t, r_pb, sigma_a)
@@ -283,11 +284,12 @@ class PlatformFit:
             ang = r_pb.as_euler("ZYX")
             ang[:, 0] = np.unwrap(ang[:, 0])
             ang[:, 2] = np.unwrap(ang[:, 2])
-            self.attitude = CubicSpline(t, self._smooth(t, ang, sigma_a))
+            ang, self.attitude_bandwidth_s = self._smooth(t, ang, sigma_a)
+            self.attitude = CubicSpline(t, ang)
         t_v = t - self.latency_s                   # when the velocity samples were taken
         if np.any(self.lever_arm != 0.0):
             v_p = v_p - self.lever_arm_velocity(t_v)
-        self.v_knots = self._smooth(t_v, v_p, sigma_v)
+        self.v_knots = self._smooth(t_v, v_p, sigma_v)[0]
         self.velocity = CubicSpline(t_v, self.v_knots)
         self._shared = (options.attitude_path == "rotation" and self._fast
                         and np.array_equal(self.attitude.times, self.velocity.x))
@@ -312,17 +314,32 @@ class PlatformFit:
         return self.attitude_at(np.clip(t, *self.span)).apply(_cross(self.body_rate(t), self.lever_arm))
 
     def _smooth(self, t, y, sigma):
+        """Smoothed knot values, and the bandwidth (s) per knot (0: interpolated; NaN: gcv,
+        whose λ per column is not known here)."""
         mode = self.options.smoothing
         if mode == "adaptive":
-            out = adaptive_smooth(t, y, sigma, kappa=self.options.smoothing_margin_sigma).y
+            res = adaptive_smooth(t, y, sigma, kappa=self.options.smoothing_margin_sigma)
+            out, h = res.y, res.effective_bandwidth_s
         elif mode == "gcv":
-            out = gcv_smooth(t, y).y
+            out, h = gcv_smooth(t, y).y, np.full(len(t), np.nan)
         elif mode == "auto":
-            out = auto_smooth(t, y, sigma).y
+            res = auto_smooth(t, y, sigma)
+            out, h = res.y, res.bandwidth_s
         else:
-            return y
+            return y, np.zeros(len(t))
+        if np.array_equal(out, y):
+            h = np.zeros(len(t))
         self.smoothed = self.smoothed or not np.array_equal(out, y)
-        return out
+        return out, h
+
+    def attitude_noise_gain(self, t) -> np.ndarray:
+        """Variance of the fitted attitude's resolver error at t / that of one raw sample
+        (:func:`estimator.smoothing.value_noise_gain` of the attitude's bandwidth per knot;
+        1 where the bandwidth is unknown, gcv)."""
+        h = self.attitude_bandwidth_s
+        if np.any(~np.isfinite(h)):
+            return np.ones(len(np.atleast_1d(t)))
+        return value_noise_gain(self.t_knots, h, np.clip(np.asarray(t, float), *self.span))
 
     def _smooth_rotations(self, t, r_pb, sigma, iterations: int = 2):
         """Smooth attitudes in a local rotation-vector parametrization.
@@ -338,7 +355,7 @@ class PlatformFit:
             return np.vstack([np.zeros(3), np.cumsum(inc, axis=0)])
 
         phi = cumulative(r_pb)
-        target = self._smooth(t, phi, sigma)
+        target, self.attitude_bandwidth_s = self._smooth(t, phi, sigma)
         if np.array_equal(target, phi):
             return r_pb
         r_pb = r_pb * Rotation.from_rotvec(target - phi)
@@ -563,20 +580,23 @@ def preprocess(platforms: PlatformData | Sequence[PlatformData],
 def _with_platform_attitude(strapdown: StrapdownData, fits: dict, preferred: int,
                             platforms: list[PlatformData]) -> StrapdownData:
     """Add C_P_b (the fitted attitude of the unit that fed each sample, the preferred one
-    where blended or unavailable) and the preferred unit's REFSMMAT to the output."""
+    where blended or unavailable), its resolver-noise variance gain and the preferred
+    unit's REFSMMAT to the output."""
     t = strapdown.t
     source = np.where(np.isin(strapdown.unit, list(fits)), strapdown.unit, preferred)
     q = np.empty((len(t), 4))
+    gain = np.empty(len(t))
     for unit, fit in fits.items():
         m = source == unit
         if m.any():
             q[m] = fit.attitude_quat(np.clip(t[m], *fit.span))
+            gain[m] = fit.attitude_noise_gain(t[m])
     flips = np.cumprod(np.where(np.sum(q[1:] * q[:-1], axis=1) < 0.0, -1.0, 1.0))
     q[1:] *= flips[:, None]
     C = np.asarray(next(p for p in platforms if p.unit == preferred).C_platform_m50, float)
     return StrapdownData(t=t, w_body=strapdown.w_body, f_body=strapdown.f_body,
                          in_gap=strapdown.in_gap, unit=strapdown.unit, q_platform_body=q,
-                         C_platform_m50=C)
+                         C_platform_m50=C, attitude_noise_gain=gain)
 
 
 def options_from(overrides: dict) -> PreprocessOptions:

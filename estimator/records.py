@@ -242,7 +242,9 @@ class StrapdownData:
     of the body in the platform of the unit that fed the sample (the preferred unit where
     blended) — the hybrid formulation takes its initial attitude from it, the classical one
     its whole attitude; C_platform_m50 : (3, 3), the nominal M50 → platform matrix
-    (REFSMMAT) of the platforms.
+    (REFSMMAT) of the platforms; attitude_noise_gain : (N,), the variance of q_platform_body's
+    resolver error relative to one raw resolver sample's (the preprocessor's smoothing and
+    interpolation response; None = 1).
     """
 
     t: np.ndarray
@@ -252,9 +254,12 @@ class StrapdownData:
     unit: np.ndarray
     q_platform_body: np.ndarray | None = None
     C_platform_m50: np.ndarray | None = None
+    attitude_noise_gain: np.ndarray | None = None
 
     def __post_init__(self):
         extra = {} if self.q_platform_body is None else {"q_platform_body": self.q_platform_body}
+        if self.attitude_noise_gain is not None:
+            extra["attitude_noise_gain"] = self.attitude_noise_gain
         _check_lengths("strapdown", self.t, w_body=self.w_body, f_body=self.f_body,
                        in_gap=self.in_gap, unit=self.unit, **extra)
 
@@ -268,6 +273,9 @@ class StrapdownData:
         if self.q_platform_body is not None:
             write_array(g, "q_platform_body", self.q_platform_body, "1", order=QUATERNION_ORDER,
                         description="C_P_b: body → platform of the unit that fed the sample")
+        if self.attitude_noise_gain is not None:
+            write_array(g, "attitude_noise_gain", self.attitude_noise_gain, "1",
+                        description="variance of the resolver error in q_platform_body / one raw sample's")
         if self.C_platform_m50 is not None:
             write_array(g, "C_platform_m50", self.C_platform_m50, "1",
                         description="nominal M50-to-platform matrix (REFSMMAT)")
@@ -280,7 +288,9 @@ class StrapdownData:
                    f_body=read_array(g, "f_body", (3,)), in_gap=read_array(g, "in_gap", dtype=bool),
                    unit=read_array(g, "unit", dtype=int),
                    q_platform_body=read_array(g, "q_platform_body", (4,)) if "q_platform_body" in g else None,
-                   C_platform_m50=read_array(g, "C_platform_m50", (3,)) if "C_platform_m50" in g else None)
+                   C_platform_m50=read_array(g, "C_platform_m50", (3,)) if "C_platform_m50" in g else None,
+                   attitude_noise_gain=(read_array(g, "attitude_noise_gain")
+                                        if "attitude_noise_gain" in g else None))
 
 
 @dataclass

@@ -51,6 +51,9 @@ class SmoothingResult:
 
     y: np.ndarray
     bandwidth_s: np.ndarray
+    effective_bandwidth_s: np.ndarray | None = None
+    """The bandwidth each knot's smoothing really had (adaptive: at least the ladder's
+    floor; None = ``bandwidth_s``)."""
 
 
 def _fit_values(t, y, lam, w=None):
@@ -131,7 +134,7 @@ def adaptive_smooth(t: np.ndarray, y: np.ndarray, sigma, *, ladder_s=BANDWIDTH_L
     d = np.minimum(np.arange(n), np.arange(n)[::-1])
     taper = np.clip(d / END_TAPER_KNOTS, 0.0, 1.0)[:, None]
     out = y + taper * (out - y)
-    return SmoothingResult(out[:, 0] if squeeze else out, accepted_h)
+    return SmoothingResult(out[:, 0] if squeeze else out, accepted_h, h_eff)
 
 
 def gcv_smooth(t: np.ndarray, y: np.ndarray) -> SmoothingResult:
@@ -171,6 +174,41 @@ def derivative_noise_gain(h_over_dt: float) -> float:
     n = np.arange(-n_half + 2, n_half - 2)
     d = s(n_half + u[:, None] + n[None, :], 1)
     return float(np.mean(np.sum(d * d, axis=1)))
+
+
+@lru_cache(maxsize=256)
+def value_noise_gains(h_over_dt: float, n_u: int = 20) -> np.ndarray:
+    """(n_u + 1,) variance of the fitted value / σ² for white knot noise σ at the fractions
+    u = 0, 1/n_u … 1 of a knot interval, interior, after smoothing with equivalent bandwidth
+    h = H·Δ (H = 0: the interpolating spline, 1 at the knots): Var f(u) = Σ_n s(u + n)²
+    with s the pipeline's impulse response (as :func:`derivative_noise_gain`)."""
+    n_half = int(np.ceil(10 * h_over_dt)) + 12
+    s = _impulse(n_half, None if h_over_dt == 0.0 else h_over_dt ** 4)
+    u = np.arange(n_u + 1) / n_u
+    n = np.arange(-n_half + 2, n_half - 2)
+    v = s(n_half + u[:, None] + n[None, :])
+    return np.sum(v * v, axis=1)
+
+
+def value_noise_gain(t_knots: np.ndarray, bandwidth_s: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Per time ``t``, :func:`value_noise_gains` of the knot interval holding it, with the
+    bandwidth of its nearer knot (``bandwidth_s`` per knot; 0 = interpolated) — the
+    variance the smoothing/interpolation pipeline leaves of one knot's white noise.
+    The end taper and a bandwidth varying within the kernel's reach are neglected."""
+    t_knots = np.asarray(t_knots, float)
+    t = np.clip(np.asarray(t, float), t_knots[0], t_knots[-1])
+    k = np.clip(np.searchsorted(t_knots, t, side="right") - 1, 0, len(t_knots) - 2)
+    dt = t_knots[k + 1] - t_knots[k]
+    u = (t - t_knots[k]) / dt
+    near = np.where(u <= 0.5, k, k + 1)
+    H = np.round(np.asarray(bandwidth_s, float)[near] / dt, 2)
+    out = np.empty(len(t))
+    n_u = 20
+    for h in np.unique(H):
+        m = H == h
+        table = value_noise_gains(float(h), n_u)
+        out[m] = np.interp(u[m] * n_u, np.arange(n_u + 1), table)
+    return out
 
 
 @lru_cache(maxsize=256)

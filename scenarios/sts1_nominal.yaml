@@ -41,9 +41,9 @@ sensors:
     elevation_mask_deg: 2.0
     kinds: [range, azimuth, elevation]
     range_sigma_m: 5.0
+    range_bias_sigma_m: 5.0        # each station's range bias, drawn per run (the filter's prior)
     angle_sigma_mrad: 0.1
     stations:
       - {name: PPTX_PillarPoint, latitude_deg: 37.4975, longitude_deg: -122.4994, altitude_m: 60.0}
-      - {name: VAFB_Vandenberg, latitude_deg: 34.6650, longitude_deg: -120.5870, altitude_m: 150.0,
-         range_bias_m: 5.0}
+      - {name: VAFB_Vandenberg, latitude_deg: 34.6650, longitude_deg: -120.5870, altitude_m: 150.0}
       - {name: EAFB_Edwards, latitude_deg: 34.9600, longitude_deg: -117.9100, altitude_m: 700.0}

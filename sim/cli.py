@@ -288,9 +288,12 @@ def score_file(path: Path, truth_path: Path, formulation: str | None = None) -> 
             est = Estimate.from_h5(f, formulation)
             errors = bias = None
             if "sensor_errors" in f and "scenario_yaml" in f.attrs:
-                errors = SensorData.from_h5(f).errors.get("platform_imu", {})
-                scenario = Scenario.model_validate(yaml.safe_load(str(f.attrs["scenario_yaml"])))
-                bias = [st.range_bias_m for st in scenario.sensors.tracking.stations]
+                sensor_errors = SensorData.from_h5(f).errors
+                errors = sensor_errors.get("platform_imu", {})
+                bias = sensor_errors.get("tracking", {}).get("range_bias_m")
+                if bias is None:           # a file written before the biases were drawn
+                    scenario = Scenario.model_validate(yaml.safe_load(str(f.attrs["scenario_yaml"])))
+                    bias = [st.range_bias_m for st in scenario.sensors.tracking.stations]
             summary.update(estimate_summary(est, truth, sd, errors, bias))
     summary["timing"] = {"score_s": round(time.perf_counter() - start, 3)}
     summary["output"] = str(path)

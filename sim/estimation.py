@@ -1,10 +1,12 @@
 """The estimator as a stage of a simulated run: what the filter is told, and its prior.
 
-The filter is told the error magnitudes the scenario states (a consistent filter models
+The filter is told the error statistics the scenario states (a consistent filter models
 the errors the world has): every ``estimate.*`` sensor field the scenario leaves unset
-(null, also in a resolved scenario text) is taken from the sensor sections — Table 1 terms as 1σ (a ``fixed`` value counts at its size),
-accelerometer noise, the velocity count, the resolver quantization and noise, the largest
-station range bias. Fields set in the scenario are used as they are (a mis-modelling
+(null, also in a resolved scenario text) is taken from the sensor sections — Table 1
+terms as 1σ (a ``fixed`` value gets its term's stated σ, never its own size: a
+mis-modelling study sets the prior itself), accelerometer noise, the velocity count, the
+resolver quantization and noise and the nav-base pitch (the gimbal geometry), each
+station's range-bias σ — never a realized value. Fields set in the scenario are used as they are (a mis-modelling
 study sets them). The a-priori initial state is the truth at the first strapdown sample
 plus a draw from the prior σ, from its own seed stream.
 """
@@ -20,34 +22,27 @@ from estimator.filter import SENSOR_DEFAULTS, EstimatorOptions
 from estimator.records import InitialState
 
 
-def _size(settings, term: str) -> float:
-    """A term's 1σ, or the size of its ``fixed`` value when that is larger (YAML units)."""
-    sigma = settings.sigma(term)
-    fixed = getattr(settings.fixed, term)
-    if fixed is not None:
-        sigma = max(sigma, float(np.max(np.abs(np.asarray(fixed, float)))))
-    return sigma
-
-
 def estimator_options(scenario) -> EstimatorOptions:
     """The scenario's ``estimate`` section with its unset (null) sensor fields derived from
-    the scenario's sensors (a field set in the scenario is kept)."""
+    the scenario's sensors (a field set in the scenario is kept): statistics only — each
+    term's stated 1σ (a ``fixed`` value gets the σ stated for it, never its own size), each
+    station's ``range_bias_sigma_m`` — never a realized value."""
     imu = scenario.sensors.platform_imu
     resolver = math.hypot(imu.resolver_quantum_arcsec / math.sqrt(12.0), imu.resolver_noise_arcsec)
-    biases = [abs(s.range_bias_m) for s in scenario.sensors.tracking.stations]
+    track = scenario.sensors.tracking
     return scenario.estimate.resolve(
-        prior_attitude_arcsec=max(_size(imu, "misalignment_arcsec"), 1.0),
-        prior_gyro_bias_deg_h=_size(imu, "gyro_bias_deg_h"),
-        prior_accel_bias_ug=_size(imu, "accel_bias_ug"),
-        prior_accel_scale_ppm=_size(imu, "accel_scale_factor_ppm"),
-        prior_gyro_g_sensitive_deg_h_g=_size(imu, "gyro_g_sensitive_deg_h_g"),
-        prior_gyro_g2_sensitive_deg_h_g2=_size(imu, "gyro_g2_sensitive_deg_h_g2"),
-        prior_range_bias_m=max([SENSOR_DEFAULTS["prior_range_bias_m"], *biases]),
+        prior_attitude_arcsec=max(imu.sigma("misalignment_arcsec"), 1.0),
+        prior_gyro_bias_deg_h=imu.sigma("gyro_bias_deg_h"),
+        prior_accel_bias_ug=imu.sigma("accel_bias_ug"),
+        prior_accel_scale_ppm=imu.sigma("accel_scale_factor_ppm"),
+        prior_gyro_g_sensitive_deg_h_g=imu.sigma("gyro_g_sensitive_deg_h_g"),
+        prior_gyro_g2_sensitive_deg_h_g2=imu.sigma("gyro_g2_sensitive_deg_h_g2"),
+        prior_range_bias_m=[track.range_bias_sigma(st) for st in track.stations],
         accel_noise_ug=imu.accel_noise_ug,
         gyro_random_drift_deg_rt_h=imu.gyro_random_drift_deg_rt_h,
         velocity_quantum_mps=imu.velocity_quantum_cm_s * 1e-2,
         downlist_interval_s=1.0 / imu.downlist_rate_hz,
-        attitude_noise_arcsec=(math.sqrt(2.0) * resolver, resolver, resolver))
+        resolver_sigma_arcsec=resolver, navbase_pitch_deg=imu.navbase_pitch_deg)
 
 
 def prior_seed(scenario_seed: int) -> np.random.SeedSequence:

@@ -21,6 +21,8 @@ Statistics (Bar-Shalom, Li & Kirubarajan, *Estimation with Applications to Track
 Navigation*, §5.4): σ-ratio per state group = Monte Carlo rms error / rms formal σ (1 for
 a consistent filter); the average NEES over N runs per epoch against the two-sided 95 %
 band χ²(9N)/N; the mean, median and 95th percentile of every ``bet`` / ``filter`` key.
+The same per arc (``arcs``, ``filter_arcs``: tracked and untracked, each run's arc from
+its own accepted radar rows; :func:`arc_statistics` says how they are pooled).
 """
 
 from __future__ import annotations
@@ -109,7 +111,9 @@ def simulate_run(scenario_yaml: str, k: int, truth=None, key: str | None = None,
         raise InputError("montecarlo: the scenario has no tracking, so there is no estimate to score")
     on_grid = np.abs(est.t - np.round(est.t)) < 1e-6          # the common 1 Hz epochs
     t = est.t[on_grid]
-    record = {"key": key if key is not None else str(k), "k": k, "seed": scenario.seed, "t": t}
+    span = est.residuals.accepted_span()
+    record = {"key": key if key is not None else str(k), "k": k, "seed": scenario.seed, "t": t,
+              "tracked_s": np.asarray(span if span is not None else (np.nan, np.nan), float)}
     for name, history in (("bet", est.smoothed), ("filter", est.filtered)):
         err = estimate_errors(history, est.t, result.truth)
         e = np.concatenate([err["pos"], err["vel"], err["att"]], axis=1)[on_grid]
@@ -132,6 +136,7 @@ def _write_record(g: h5py.Group, record: dict) -> None:
     g.attrs["seed"] = record["seed"]
     g.attrs["summary_json"] = record["summary_json"]
     g.attrs["timing_json"] = record["timing_json"]
+    g.attrs["tracked_s"] = record["tracked_s"]
     write_array(g, "t", record["t"], "s")
     for name in ("bet", "filter"):
         write_array(g, f"{name}_error", record[f"{name}_error"], "m, m/s, rad",
@@ -144,7 +149,8 @@ def _write_record(g: h5py.Group, record: dict) -> None:
 def _read_record(g: h5py.Group, where: str) -> dict:
     try:
         record = {"key": str(g.attrs["key"]), "k": int(g.attrs["k"]), "seed": int(g.attrs["seed"]),
-                  "summary_json": str(g.attrs["summary_json"]), "timing_json": str(g.attrs["timing_json"])}
+                  "summary_json": str(g.attrs["summary_json"]), "timing_json": str(g.attrs["timing_json"]),
+                  "tracked_s": np.asarray(g.attrs.get("tracked_s", (np.nan, np.nan)), float)}
         for name in RUN_FIELDS:
             record[name] = g[name][()]
     except (KeyError, OSError, ValueError) as exc:
@@ -254,6 +260,7 @@ def statistics(records: list[dict]) -> dict:
         idx = np.searchsorted(r["t"], grid)
         return r[name][idx]
 
+    tracked = np.stack([(grid >= r["tracked_s"][0]) & (grid <= r["tracked_s"][1]) for r in records])
     out_json: dict = {"runs": n}
     arrays: dict = {"t": (grid, "s", "common 1 Hz grid")}
     lo, hi = chi2.ppf([0.025, 0.975], 9 * n) / n
@@ -275,12 +282,41 @@ def statistics(records: list[dict]) -> dict:
         key = "" if name == "bet" else "filter_"
         out_json[f"{key}sigma_ratio"] = ratio
         out_json[f"{key}nees_in_band_fraction"] = inside
+        all_nees = np.stack([on_grid(r, f"{name}_nees") for r in records])
+        out_json["arcs" if name == "bet" else "filter_arcs"] = {
+            arc: arc_statistics(err, sig, all_nees, mask)
+            for arc, mask in (("tracked", tracked), ("untracked", ~tracked))}
         summaries = [json.loads(r["summary_json"]) for r in records]
         keys = [k for k, v in summaries[0][name].items() if isinstance(v, (int, float)) or v is None]
         out_json[name] = {k: _percentiles([s[name].get(k) for s in summaries]) for k in keys}
     out_json["nees_band"] = [float(lo), float(hi)]
     out_json["epochs"] = int(len(grid))
     return {"json": out_json, "arrays": arrays}
+
+
+def arc_statistics(err: np.ndarray, sig: np.ndarray, nees: np.ndarray, mask: np.ndarray) -> dict:
+    """σ-ratio per group and NEES of one arc, each run's arc its own (``mask`` (N, E): the
+    epoch lies in that run's arc; the tracked arc = first to last accepted radar sample).
+
+    Pooling: σ-ratio = √(Σ e² / Σ σ²) over every (run, epoch) pair of the arc; NEES per
+    epoch = mean over the n_e runs whose arc holds the epoch, against that epoch's own
+    two-sided 95 % band χ²(9·n_e)/n_e; ``nees_in_band_fraction`` over the epochs with
+    n_e ≥ 1; ``nees_mean`` over all pairs (9 for a consistent filter)."""
+    count = mask.sum(axis=0)                                   # runs per epoch
+    if not mask.any():
+        return {"sigma_ratio": {g: None for g in GROUPS}, "nees_in_band_fraction": None,
+                "nees_mean": None, "epochs": 0, "run_epochs": 0}
+    ratio = {}
+    for group, sl in GROUPS.items():
+        e2 = np.sum(err[..., sl] ** 2, axis=-1)[mask]
+        s2 = np.sum(sig[..., sl] ** 2, axis=-1)[mask]
+        ratio[group] = float(np.sqrt(e2.sum() / s2.sum()))
+    used = count > 0
+    mean = np.where(mask, nees, 0.0).sum(axis=0)[used] / count[used]
+    lo = chi2.ppf(0.025, 9 * count[used]) / count[used]
+    hi = chi2.ppf(0.975, 9 * count[used]) / count[used]
+    return {"sigma_ratio": ratio, "nees_in_band_fraction": float(np.mean((mean >= lo) & (mean <= hi))),
+            "nees_mean": float(nees[mask].mean()), "epochs": int(used.sum()), "run_epochs": int(mask.sum())}
 
 
 # ------------------------------------------------------------------------- the engine

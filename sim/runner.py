@@ -97,7 +97,7 @@ def execute(scenario: Scenario, truth: Truth | None = None) -> RunResult:
         est = run_estimator(sd, sensors.tracking, initial,
                             EarthFrames(scenario.epoch_utc, scenario.dut1_s), options)
         clock["estimate_s"] = time.perf_counter() - mark
-        true_bias = [st.range_bias_m for st in scenario.sensors.tracking.stations]
+        true_bias = sensors.errors["tracking"]["range_bias_m"][0]
         summary.update(estimate_summary(est, truth, sd, sensors.errors.get("platform_imu", {}), true_bias))
         unit = preferred_unit(sd)
         if scenario.feed_back_corrections and unit > 0:

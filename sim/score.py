@@ -125,20 +125,26 @@ def score_history(history, t: np.ndarray, truth: Truth, tracked: tuple[float, fl
     epochs and over the tracked arc (first to last accepted radar sample); the share of
     (epoch, group) pairs whose Mahalanobis distance against the group's own 3×3
     covariance lies inside the χ²(3) 99.73 % point (``within_3sigma_fraction``, and per
-    group); the rms of the formal 1σ (RSS of the three axes)."""
+    group; ``_tracked`` / ``_untracked``: over the epochs inside / outside the tracked arc);
+    the rms of the formal 1σ (RSS of the three axes)."""
     err = estimate_errors(history, t, truth)
     arc = np.zeros(len(t), bool) if tracked is None else (t >= tracked[0]) & (t <= tracked[1])
-    out, inside = {}, {}
+    out, inside, per_epoch = {}, {}, []
     for group, (unit, scale, k) in GROUPS.items():
         rms, mx = error_stats(err[group], scale)
         out[f"{group}_rms_{unit}"], out[f"{group}_max_{unit}"] = rms, mx
         out[f"tracked_{group}_rms_{unit}"] = error_stats(err[group][arc], scale)[0] if arc.any() else None
         P = history.P[:, k:k + 3, k:k + 3]
-        inside[group] = float(np.mean(mahalanobis2(err[group], P) < CHI2_3_99_73))
+        ok = mahalanobis2(err[group], P) < CHI2_3_99_73
+        inside[group] = float(np.mean(ok))
+        per_epoch.append(ok)
         sig = np.sqrt(np.trace(P, axis1=1, axis2=2)) / scale
         out[f"sigma_{group}_rms_{unit}"] = float(np.sqrt(np.mean(sig ** 2)))
         out[f"tracked_sigma_{group}_rms_{unit}"] = float(np.sqrt(np.mean(sig[arc] ** 2))) if arc.any() else None
     out["within_3sigma_fraction"] = float(np.mean(list(inside.values())))
+    ok = np.stack(per_epoch)                                   # (groups, epochs)
+    out["within_3sigma_fraction_tracked"] = float(np.mean(ok[:, arc])) if arc.any() else None
+    out["within_3sigma_fraction_untracked"] = float(np.mean(ok[:, ~arc])) if (~arc).any() else None
     out.update({f"within_3sigma_{g}": v for g, v in inside.items()})
     return out
 

@@ -84,7 +84,7 @@ def test_bet_is_consistent_with_its_own_covariance(nominal):
           {g: round(b[f"within_3sigma_{g}"], 4) for g in ("pos", "vel", "att")})
     assert b["within_3sigma_fraction"] >= 0.95
     assert all(0.7 <= r <= 1.5 for r in ratios.values()), ratios
-    assert nominal.estimate.converged and nominal.estimate.history[-1] < 0.01
+    assert nominal.estimate.converged and nominal.estimate.history[-1]["max_correction_sigma"] < 0.01
 
 
 def test_estimated_error_terms_agree_with_the_drawn_ones(nominal):

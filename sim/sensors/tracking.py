@@ -4,6 +4,7 @@ The geometry is the estimator's own h(x) (``estimator.measurements``); this modu
 decides *when* each station sees the vehicle and adds the sensor errors:
 
     z = h(x) + b_station,kind + n,     n ~ N(0, σ²)
+    range bias b_s = range_bias_m + N(0, range_bias_sigma_m²), drawn per run and station
     outliers: a fraction p of the rows get an extra N(0, (k_out·σ)²) error
 
 Visibility: samples on a common clock ``start_s + j / sample_rate_hz`` inside
@@ -42,7 +43,10 @@ class Station(StrictModel):
     latitude_deg: float = Field(ge=-90.0, le=90.0)
     longitude_deg: float = Field(ge=-180.0, le=360.0)
     altitude_m: float = Field(0.0, ge=-500.0, le=10000.0, description="above the WGS-84 ellipsoid")
-    range_bias_m: float = 0.0
+    range_bias_m: float = Field(0.0, description="fixed range offset (a study's known-wrong world), "
+                                "added to the drawn bias")
+    range_bias_sigma_m: float | None = Field(None, ge=0.0, description="1σ of this station's range "
+                                             "bias, drawn per run; overrides the section's value")
     azimuth_bias_mrad: float = 0.0
     elevation_bias_mrad: float = 0.0
     range_rate_bias_m_s: float = 0.0
@@ -72,6 +76,8 @@ class TrackingSettings(StrictModel):
     stations: list[Station] = []
     kinds: list[str] = ["range", "azimuth", "elevation"]
     range_sigma_m: float = Field(5.0, ge=0.0)
+    range_bias_sigma_m: float = Field(5.0, ge=0.0, description="1σ of each station's range bias, "
+                                      "drawn per run (the filter's prior)")
     angle_sigma_mrad: float = Field(0.1, ge=0.0, description="azimuth and elevation noise")
     range_rate_sigma_m_s: float = Field(0.01, ge=0.0)
     sample_rate_hz: float = Field(1.0, gt=0.0, le=1000.0)
@@ -113,6 +119,10 @@ class TrackingSettings(StrictModel):
         value = base if override is None else override
         return value * (1e-3 if kind in ("azimuth", "elevation") else 1.0)
 
+    def range_bias_sigma(self, station: Station) -> float:
+        """1σ of one station's range bias (m): the station's value, else the section's."""
+        return self.range_bias_sigma_m if station.range_bias_sigma_m is None else station.range_bias_sigma_m
+
     def stations_record(self) -> Stations:
         """The stations as the estimator-side record (radians, metres)."""
         s = self.stations
@@ -120,6 +130,16 @@ class TrackingSettings(StrictModel):
                         lat=np.radians([x.latitude_deg for x in s]).reshape(-1),
                         lon=np.radians([x.longitude_deg for x in s]).reshape(-1),
                         alt=np.array([x.altitude_m for x in s], dtype=float).reshape(-1))
+
+
+def drawn_range_bias(settings: TrackingSettings, seed: np.random.SeedSequence) -> np.ndarray:
+    """Each station's range bias (m): its fixed ``range_bias_m`` plus a draw N(0, σ²) with
+    its ``range_bias_sigma_m``, from a child stream of the tracking seed (the noise draws
+    are unchanged; one draw per station whatever its σ, so a σ never shifts another's)."""
+    rng = np.random.default_rng(np.random.SeedSequence(seed.entropy, spawn_key=(*seed.spawn_key, 0)))
+    z = rng.standard_normal(len(settings.stations))
+    return np.array([st.range_bias_m + settings.range_bias_sigma(st) * z_s
+                     for st, z_s in zip(settings.stations, z)], float)
 
 
 def sample_times(settings: TrackingSettings, t_truth: np.ndarray) -> np.ndarray:
@@ -186,6 +206,9 @@ def simulate(settings: TrackingSettings, truth, frames: EarthFrames,
 
     table_sigma = np.array([[settings.sigma(st, k) for k in kinds] for st in settings.stations]).reshape(n_st, n_k)
     table_bias = np.array([[st.bias(k) for k in kinds] for st in settings.stations]).reshape(n_st, n_k)
+    range_bias = drawn_range_bias(settings, seed)
+    if "range" in kinds:
+        table_bias[:, kinds.index("range")] = range_bias
     k_idx = np.tile(np.arange(n_k), len(T))
     sigma = table_sigma[row_s, k_idx]
     bias = table_bias[row_s, k_idx]
@@ -206,6 +229,7 @@ def simulate(settings: TrackingSettings, truth, frames: EarthFrames,
     si = "SI per kind (m, rad, m/s)"
     errors = {
         "station_bias": (table_bias, si + "; rows = stations, columns = kinds"),
+        "range_bias_m": (range_bias, "m; per station, fixed offset + the draw"),
         "kinds": (np.array(kinds, dtype=str), "1"),
         "error": (error, si + "; value - h(x) per row, before azimuth wrapping"),
         "noise": (noise, si),
