@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -49,10 +49,13 @@ from filterpy.kalman import KalmanFilter
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 from scipy.spatial.transform import Rotation
 
+from estimator import light_time
 from estimator import measurements as meas
+from estimator import station_parameters as stpar
+from estimator import troposphere
 from estimator.errors import InputError
 from estimator.estimate import Estimate, Residuals, StateHistory
-from estimator.frames import EarthFrames
+from estimator.frames import OMEGA_EARTH_RAD_S, EarthFrames
 from estimator.gimbals import resolver_attitude_covariance
 from estimator.gravity import gravitation_m50
 from estimator.records import InitialState, StrapdownData, Tracking
@@ -105,6 +108,27 @@ class EstimatorOptions(BaseModel):
         "noise: √(q²/12 + σ_n²)); mapped onto the attitude through the gimbal geometry")
     navbase_pitch_deg: float | None = Field(None, ge=-90.0, le=90.0,
                                             description="IMU case nose-up on the navigation base")
+    light_time: Literal["model", "ignore"] | None = Field(None, description="the signal's flight "
+                                                          "time (estimator.light_time)")
+    troposphere: Literal["model", "ignore"] | None = Field(None, description="closed-form refraction "
+                                                           "correction from N_s (estimator.troposphere)")
+    surface_refractivity_n: float | list[float] | None = Field(
+        None, description="each station's surface refractivity (one value or a list in "
+        "/tracking/stations order) for the troposphere correction")
+    refractivity_scale_height_m: float | None = Field(None, ge=0.0, description="scale height of "
+                                                      "the exponential profile; 0: CRPL from N_s")
+    troposphere_scale_sigma: float | None = Field(None, ge=0.0, description="1σ relative error of "
+                                                  "the closed-form range and elevation corrections "
+                                                  "(states per station; 0: not estimated)")
+    station_survey_sigma_m: float | None = Field(None, ge=0.0, description="1σ per ENU axis of "
+                                                 "each station's survey error (0: not a state)")
+    clock_offset_sigma_ms: float | None = Field(None, ge=0.0, description="1σ of each station "
+                                                "clock's offset (0: not a state)")
+    angle_bias_sigma_mrad: float | None = Field(None, ge=0.0, description="1σ of each station's "
+                                                "azimuth and elevation bias (0: not a state)")
+    station_parameters: Literal["estimate", "consider"] = Field(
+        "estimate", description="station survey, clock, angle-bias and troposphere states: "
+        "estimated, or considered (Schmidt: in the covariance, never corrected)")
     gate_sigma: float = Field(5.0, gt=0.0, description="reject a measurement beyond this many σ of its innovation")
     gate_arm_position_sigma_m: float = Field(100.0, gt=0.0, description="gating starts once the "
                                              "position σ (largest axis) is below this")
@@ -114,7 +138,7 @@ class EstimatorOptions(BaseModel):
         update = {k: defaults.get(k, v) for k, v in SENSOR_DEFAULTS.items() if getattr(self, k) is None}
         return self.model_copy(update=update) if update else self
 
-    @field_validator("prior_range_bias_m")
+    @field_validator("prior_range_bias_m", "surface_refractivity_n")
     @classmethod
     def _non_negative(cls, value):
         values = value if isinstance(value, list) else [value]
@@ -128,6 +152,16 @@ class EstimatorOptions(BaseModel):
         if isinstance(value, list):
             if len(value) != n_stations:
                 raise InputError(f"estimate.prior_range_bias_m: {len(value)} values for "
+                                 f"{n_stations} stations")
+            return np.asarray(value, float)
+        return np.full(n_stations, float(value))
+
+    def surface_refractivities(self, n_stations: int) -> np.ndarray:
+        """Each station's surface refractivity N_s (N units) for the troposphere correction."""
+        value = self.surface_refractivity_n
+        if isinstance(value, list):
+            if len(value) != n_stations:
+                raise InputError(f"estimate.surface_refractivity_n: {len(value)} values for "
                                  f"{n_stations} stations")
             return np.asarray(value, float)
         return np.full(n_stations, float(value))
@@ -146,7 +180,10 @@ SENSOR_DEFAULTS = {
     "prior_accel_scale_ppm": 100.0, "prior_gyro_g_sensitive_deg_h_g": 0.025,
     "prior_gyro_g2_sensitive_deg_h_g2": 0.025, "prior_range_bias_m": 10.0, "accel_noise_ug": 5.0,
     "gyro_random_drift_deg_rt_h": 0.0, "velocity_quantum_mps": 0.01, "downlist_interval_s": 1.0,
-    "resolver_sigma_arcsec": 13.3, "navbase_pitch_deg": 10.6}
+    "resolver_sigma_arcsec": 13.3, "navbase_pitch_deg": 10.6, "station_survey_sigma_m": 0.0,
+    "clock_offset_sigma_ms": 0.0, "angle_bias_sigma_mrad": 0.0, "surface_refractivity_n": 315.0,
+    "light_time": "model", "troposphere": "model", "refractivity_scale_height_m": 7350.0,
+    "troposphere_scale_sigma": 0.1}
 """Table 1 (calibrated) values of the sensor fields, for flight data with no better knowledge."""
 
 
@@ -173,14 +210,20 @@ class StateLayout:
     n_stations: int
     bias_stations: np.ndarray     # stations whose range bias is a state
     units: tuple[int, ...] = (0,)  # IMU units with an error-term block each (hybrid: every unit used)
+    consider: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # active positions: consider parameters
 
     @property
     def bias_offset(self) -> int:
         return N_NAV + 15 * len(self.units)
 
     @property
-    def full_n(self) -> int:
+    def param_offset(self) -> int:
+        """Start of the station parameters (estimator.station_parameters), N_PARAM per station."""
         return self.bias_offset + self.n_stations
+
+    @property
+    def full_n(self) -> int:
+        return self.param_offset + stpar.N_PARAM * self.n_stations
 
     @property
     def n(self) -> int:
@@ -192,7 +235,7 @@ class StateLayout:
 
 
 def build_layout(options: EstimatorOptions, n_stations: int, range_stations,
-                 units: tuple[int, ...] = (0,)) -> StateLayout:
+                 units: tuple[int, ...] = (0,), row_stations=(), row_kinds=()) -> StateLayout:
     names, full = [], []
     attitude = options.formulation != "classical_no_misalignment"
     for k, group in enumerate(("dr", "dv", "dtheta")):
@@ -216,7 +259,19 @@ def build_layout(options: EstimatorOptions, n_stations: int, range_stations,
     for s in stations:
         names.append(f"range_bias_{s}")
         full.append(offset + s)
-    return StateLayout(tuple(names), np.asarray(full, int), n_stations, stations, tuple(units))
+    par_sigma = stpar.prior_sigmas(options, n_stations)
+    row_stations, row_kinds = np.asarray(row_stations, int), np.asarray(row_kinds, dtype=str)
+    consider = []
+    for s in range(n_stations):
+        kinds_s = set(row_kinds[row_stations == s].tolist())
+        for p, pname in enumerate(stpar.NAMES):
+            if par_sigma[s, p] > 0 and any(stpar.uses(k, p) for k in kinds_s):
+                if options.station_parameters == "consider":
+                    consider.append(len(names))
+                names.append(f"{pname}_{s}")
+                full.append(offset + n_stations + stpar.N_PARAM * s + p)
+    return StateLayout(tuple(names), np.asarray(full, int), n_stations, stations, tuple(units),
+                       np.asarray(consider, int))
 
 
 def axis_index(axis: str) -> int:
@@ -329,7 +384,9 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     else:
         units, unit_index, first = (int(feed[0]),), None, [0]
     U = len(units)
-    layout = build_layout(options, len(tracking.stations.name), stations[kinds == "range"], units)
+    layout = build_layout(options, len(tracking.stations.name), stations[kinds == "range"], units,
+                          stations, kinds)
+    modifiers = RowModel.of(options, tracking.stations, geometry)
     n = layout.n
     term_sig = options.term_sigmas()
 
@@ -341,7 +398,8 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
                               np.full(3, options.prior_velocity_mps ** 2),
                               np.full(3, (options.prior_attitude_arcsec * ARCSEC) ** 2),
                               *[np.full(3, term_sig[name] ** 2) for _ in units for name in TERM_NAMES],
-                              options.range_bias_sigmas(layout.n_stations) ** 2])
+                              options.range_bias_sigmas(layout.n_stations) ** 2,
+                              stpar.prior_sigmas(options, layout.n_stations).ravel() ** 2])
     P0 = np.diag(P0_full[layout.full_index])
 
     history: list[dict] = []
@@ -376,9 +434,11 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
         return full0[layout.full_index]
 
     def residuals_at(nom, point: InitialPoint) -> np.ndarray:
-        return _linearize_rows(nom, j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout)[0]
+        return _linearize_rows(nom, j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout,
+                               modifiers)[0]
 
-    point = InitialPoint(r_prior.copy(), v_prior.copy(), R_prior, np.zeros((U, 15)), np.zeros(layout.n_stations))
+    point = InitialPoint(r_prior.copy(), v_prior.copy(), R_prior, np.zeros((U, 15)),
+                         np.zeros(layout.full_n - layout.bias_offset))
     nominal, C_mps = nominal_at(point, None)
     P0_diag = np.diag(P0)
     for iteration in range(1, options.max_iterations + 1):
@@ -387,13 +447,14 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
                                     gravity_degree=options.gravity_degree, unit_index=unit_index)
         Fs = _full_transitions(Phi_nn, Phi_ne, layout)
         y_pre, H = _linearize_rows(nominal, j, dt_row, kinds, stations, z, point.bias, geometry, frames,
-                                   layout)
+                                   layout, modifiers)
         x0 = prior_offset(point)
         forward = _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options,
                            layout)
         kf, Xs, Ps, innov, nis, accepted, reason = forward
         xs, Pss, _, _ = kf.rts_smoother(Xs, Ps, Fs, Qs)
         dx0 = xs[0, :, 0]
+        dx0[layout.consider] = 0.0       # considered: never corrected
         ratio = float(np.max(np.abs(dx0) / np.sqrt(np.diag(Pss[0]))))
         postfit = y_pre - np.einsum("ri,ri->r", H, xs[row_epoch, :, 0])
         in_cost = ~postfit_reject          # every row this iteration offers (gated ones too)
@@ -524,19 +585,49 @@ def _process_noise(t_epoch: np.ndarray, layout: StateLayout, options: EstimatorO
     return Q
 
 
-def _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames, layout):
+@dataclass(frozen=True)
+class RowModel:
+    """The measurement modifiers applied to h(x) (Orekit style: each one place, switched by
+    ``estimate``): light time, the closed-form troposphere, the station parameters."""
+
+    light_time: bool
+    troposphere: bool
+    N_s: np.ndarray
+    R_station: np.ndarray
+    H: np.ndarray
+
+    @classmethod
+    def of(cls, options: EstimatorOptions, stations, geometry) -> "RowModel":
+        n = len(stations.name)
+        return cls(options.light_time == "model", options.troposphere == "model",
+                   options.surface_refractivities(n),
+                   troposphere.station_radius(np.atleast_1d(stations.lat), np.atleast_1d(stations.alt)),
+                   np.full(n, options.refractivity_scale_height_m))
+
+
+def _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames, layout,
+                    modifiers: RowModel):
     """Pre-fit residuals y = z − h(nominal) − b̂ and H rows (R, n) on the active states.
 
     The nominal is carried from its sample to the exact measurement time by a 2nd-order
-    Taylor step (|Δt| ≤ half a sample), and δr(t_m) = δr + Δt·δv."""
+    Taylor step (|Δt| ≤ half a sample), and δr(t_m) = δr + Δt·δv. h(x) is the geometry
+    with the modifiers of ``modifiers``; the Jacobian is the geometric one."""
     r = nominal.r[j]
     v = nominal.v[j]
     a = nominal.a_sf[j] + gravitation_m50(r, frames)
     d = dt_row[:, None]
     r_m = r + v * d + 0.5 * a * d * d
     v_m = v + a * d
-    h, H6 = meas.predict_m50(kinds, stations, nominal.t[j] + dt_row, r_m, v_m, geometry, frames,
-                             jacobian=True)
+    t_m = nominal.t[j] + dt_row
+    h, H6 = meas.predict_m50(kinds, stations, t_m, r_m, v_m, geometry, frames, jacobian=True)
+    if modifiers.light_time:
+        h = light_time.predict(kinds, stations, t_m, r_m, v_m, a, geometry, frames)
+    r_e, v_e = frames.m50_to_ecef(t_m, r_m, v_m)
+    tropo_range = tropo_el = np.zeros(len(z))
+    if modifiers.troposphere:
+        dh, tropo_range, tropo_el = troposphere.modifier(kinds, stations, r_e, v_e, geometry,
+                                                          modifiers.N_s, modifiers.R_station, modifiers.H)
+        h = h + dh
     y = meas.residual(kinds, z, h)
     is_range = kinds == "range"
     y = y - np.where(is_range, bias[stations], 0.0)
@@ -545,11 +636,23 @@ def _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, fram
     H[:, 3:6] = H6[:, 3:] + dt_row[:, None] * H6[:, :3]
     rows = np.flatnonzero(is_range)
     H[rows, layout.bias_offset + stations[rows]] = 1.0
+    if layout.full_n > layout.param_offset and len(layout.full_index) and layout.full_index.max() >= layout.param_offset:
+        _, H_e = meas.predict(kinds, stations, r_e, v_e, geometry, jacobian=True)
+        w = np.array([0.0, 0.0, OMEGA_EARTH_RAD_S])           # Earth-relative acceleration, ECEF
+        a_e = frames.C_m50_ecef(t_m).inv().apply(a) - 2.0 * np.cross(w, v_e) - np.cross(w, np.cross(w, r_e))
+        D = stpar.partials(kinds, stations, H_e, v_e, a_e, geometry, tropo_range, tropo_el)
+        cols = layout.param_offset + stpar.N_PARAM * stations[:, None] + np.arange(stpar.N_PARAM)[None, :]
+        H[np.arange(len(z))[:, None], cols] = D
+        p_hat = bias[layout.n_stations:].reshape(layout.n_stations, stpar.N_PARAM)[stations]
+        y = y - np.einsum("np,np->n", D, p_hat)
     return y, np.ascontiguousarray(H[:, layout.full_index])
 
 
 def _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options, layout):
-    """filterpy forward pass, one scalar update per measurement row, NIS gating."""
+    """filterpy forward pass, one scalar update per measurement row, NIS gating; the
+    consider parameters (``layout.consider``) are restored after each update (Schmidt:
+    K = 0 on them, so their estimate and their own covariance keep the prior, while the
+    cross-covariances follow the full update)."""
     n = len(x0)
     kf = KalmanFilter(dim_x=n, dim_z=1)
     kf.inv = _inv_1x1          # scalar updates: S is 1×1 (np.linalg.inv costs ~10 µs a call)
@@ -576,6 +679,10 @@ def _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options
     skip = postfit_reject.tolist()
     Hr = [H[r:r + 1] for r in range(R)]
     dot = np.dot
+    consider = layout.consider
+    n_c = len(consider)
+    cc = np.ix_(consider, consider)
+    x_c, P_cc = x0.reshape(n, 1)[consider].copy(), P0[cc].copy()
     for e in range(E):
         if e > 0:
             kf.F = Fs[e]
@@ -601,6 +708,9 @@ def _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options
             kf.update(ys[r], H=h)
             P = kf.P + kf.P.T           # symmetrize: 0.5·(P + Pᵀ), one temporary
             P *= 0.5
+            if n_c:
+                kf.x[consider] = x_c
+                P[cc] = P_cc
             kf.P = P
             accepted[r] = True
         Xs[e] = kf.x
@@ -671,7 +781,7 @@ def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, term
         by_unit[int(unit)] = out_terms
     main_unit = dominant if dominant in by_unit else int(layout.units[0])
     nb = layout.n_stations
-    bias_out = bias + full_x0[layout.bias_offset:]
+    bias_out = (bias + full_x0[layout.bias_offset:])[:nb]
     return Estimate(formulation=options.formulation, t=t_e, smoothed=smoothed, filtered=filtered,
                     terms=by_unit[main_unit], terms_unit=main_unit,
                     terms_by_unit=by_unit if len(by_unit) > 1 else {},

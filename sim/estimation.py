@@ -6,7 +6,8 @@ the errors the world has): every ``estimate.*`` sensor field the scenario leaves
 terms as 1σ (a ``fixed`` value gets its term's stated σ, never its own size: a
 mis-modelling study sets the prior itself), accelerometer noise, the velocity count, the
 resolver quantization and noise and the nav-base pitch (the gimbal geometry), each
-station's range-bias σ — never a realized value. Fields set in the scenario are used as they are (a mis-modelling
+station's range-bias σ, the stations' survey, clock and angle-bias σ and their mean surface
+refractivity N0 — never a realized value. Fields set in the scenario are used as they are (a mis-modelling
 study sets them). The a-priori initial state is the truth at the first strapdown sample
 plus a draw from the prior σ, from its own seed stream.
 """
@@ -42,7 +43,16 @@ def estimator_options(scenario) -> EstimatorOptions:
         gyro_random_drift_deg_rt_h=imu.gyro_random_drift_deg_rt_h,
         velocity_quantum_mps=imu.velocity_quantum_cm_s * 1e-2,
         downlist_interval_s=1.0 / imu.downlist_rate_hz,
-        resolver_sigma_arcsec=resolver, navbase_pitch_deg=imu.navbase_pitch_deg)
+        resolver_sigma_arcsec=resolver, navbase_pitch_deg=imu.navbase_pitch_deg,
+        light_time="model" if track.light_time else "ignore",
+        troposphere="model" if track.troposphere else "ignore",
+        station_survey_sigma_m=track.station_survey_sigma_m,
+        clock_offset_sigma_ms=track.clock_offset_sigma_ms,
+        angle_bias_sigma_mrad=track.angle_bias_sigma_mrad,
+        surface_refractivity_n=[track.surface_refractivity_n if st.surface_refractivity_n is None
+                                else st.surface_refractivity_n for st in track.stations],
+        refractivity_scale_height_m=track.refractivity_scale_height_m,
+        troposphere_scale_sigma=track.surface_refractivity_sigma_n / max(track.surface_refractivity_n, 1.0))
 
 
 def prior_seed(scenario_seed: int) -> np.random.SeedSequence:

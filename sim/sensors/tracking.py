@@ -14,8 +14,21 @@ geometric (noise-free) elevation is at or above the mask and the range within
 cubic Hermite spline through (r, v) in M50 (velocity: cubic spline) and converted to ECEF with
 ``EarthFrames.m50_to_ecef``.
 
-Left out (as in the model, see ``estimator.measurements``): light time, atmospheric
-refraction, station clock errors.
+The world the estimator does not share (DESIGN.md; each a field, drawn per run from its own
+child stream of the tracking seed — adding a term never changes another's draw):
+
+* light time (``light_time``): round-trip range and range rate, angles at reception,
+  solved against the truth trajectory (:mod:`sim.sensors.light_time`);
+* troposphere (``troposphere``): ray traced through an exponential refractivity profile per
+  station (:mod:`sim.sensors.refraction`; N_s drawn per run around ``surface_refractivity_n``
+  with ``surface_refractivity_sigma_n``, scale height ``refractivity_scale_height_m``):
+  range delay, elevation bending, the delay's rate on range rate;
+* station survey errors: the true station sits N(0, σ²) per ENU axis from the surveyed
+  position the tracking record carries (``station_survey_sigma_m``);
+* station clocks: a row tagged t was taken at t − δt_s − ḋ_s·(t − start_s), δt_s ~ N(0, σ²)
+  (``clock_offset_sigma_ms``), ḋ_s ~ N(0, σ²) (``clock_drift_sigma_ms_h``, default 0);
+* angle biases per station and angle, N(0, σ²) (``angle_bias_sigma_mrad``) on top of the
+  fixed ones.
 """
 
 from __future__ import annotations
@@ -29,9 +42,12 @@ from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
 from estimator.errors import InputError
 from estimator.frames import EarthFrames
-from estimator.measurements import StationGeometry, predict
+from estimator.measurements import StationGeometry, predict, residual
+from estimator.troposphere import station_radius
 from estimator.records import MEASUREMENT_UNITS, Stations, Tracking
 from sim.schema import StrictModel
+from sim.sensors import light_time as light
+from sim.sensors import refraction
 
 _KINDS = tuple(MEASUREMENT_UNITS)
 
@@ -54,6 +70,7 @@ class Station(StrictModel):
     angle_sigma_mrad: float | None = Field(None, ge=0.0, description="overrides the section's value")
     range_rate_sigma_m_s: float | None = Field(None, ge=0.0, description="overrides the section's value")
     outages_s: list[tuple[float, float]] = Field([], description="[start, end] spans with no data from this station")
+    surface_refractivity_n: float | None = Field(None, ge=0.0, le=500.0, description="overrides the section's value")
 
     @field_validator("outages_s")
     @classmethod
@@ -89,6 +106,21 @@ class TrackingSettings(StrictModel):
     outlier_sigma_factor: float = Field(30.0, ge=0.0, description="outlier error σ in units of the row's σ")
     outlier_mode: Literal["gaussian", "fixed"] = Field(
         "gaussian", description="gaussian: N(0, (factor·σ)²) added; fixed: ±factor·σ exactly (random sign)")
+
+    light_time: bool = Field(True, description="the signal's flight time (round trip; angles at reception)")
+    troposphere: bool = Field(True, description="refraction, ray traced through an exponential profile")
+    surface_refractivity_n: float = Field(315.0, ge=0.0, le=500.0, description="mean surface "
+                                          "refractivity N0 (ITU-R P.453: 315)")
+    surface_refractivity_sigma_n: float = Field(10.0, ge=0.0, description="1σ of the day's N_s "
+                                                "about N0, drawn per run and station")
+    refractivity_scale_height_m: float = Field(7350.0, gt=0.0, description="scale height h0 of "
+                                               "the profile (ITU-R P.453: 7.35 km)")
+    station_survey_sigma_m: float = Field(2.0, ge=0.0, description="1σ per ENU axis of the "
+                                          "surveyed station positions' errors")
+    clock_offset_sigma_ms: float = Field(0.1, ge=0.0, description="1σ of each station clock's offset")
+    clock_drift_sigma_ms_h: float = Field(0.0, ge=0.0, description="1σ of each station clock's drift")
+    angle_bias_sigma_mrad: float = Field(0.02, ge=0.0, description="1σ of each station's "
+                                         "azimuth and elevation bias, drawn per run")
 
     @field_validator("kinds")
     @classmethod
@@ -132,14 +164,33 @@ class TrackingSettings(StrictModel):
                         alt=np.array([x.altitude_m for x in s], dtype=float).reshape(-1))
 
 
+def _child(seed: np.random.SeedSequence, key: int) -> np.random.Generator:
+    """The tracking seed's child stream ``key`` (0: range biases, 1–5: the station errors)."""
+    return np.random.default_rng(np.random.SeedSequence(seed.entropy, spawn_key=(*seed.spawn_key, key)))
+
+
 def drawn_range_bias(settings: TrackingSettings, seed: np.random.SeedSequence) -> np.ndarray:
     """Each station's range bias (m): its fixed ``range_bias_m`` plus a draw N(0, σ²) with
     its ``range_bias_sigma_m``, from a child stream of the tracking seed (the noise draws
     are unchanged; one draw per station whatever its σ, so a σ never shifts another's)."""
-    rng = np.random.default_rng(np.random.SeedSequence(seed.entropy, spawn_key=(*seed.spawn_key, 0)))
-    z = rng.standard_normal(len(settings.stations))
+    z = _child(seed, 0).standard_normal(len(settings.stations))
     return np.array([st.range_bias_m + settings.range_bias_sigma(st) * z_s
                      for st, z_s in zip(settings.stations, z)], float)
+
+
+def drawn_station_errors(settings: TrackingSettings, seed: np.random.SeedSequence) -> dict:
+    """The per-run station errors, SI, each term from its own child stream (a fixed number of
+    draws per station whatever the σ): survey (S, 3) ENU m, clock offset (S,) s, clock drift
+    (S,) s/s, angle biases (S, 2) rad [azimuth, elevation], surface refractivity (S,) N."""
+    S = len(settings.stations)
+    n0 = np.array([settings.surface_refractivity_n if st.surface_refractivity_n is None
+                   else st.surface_refractivity_n for st in settings.stations], float)
+    return {"survey_enu_m": settings.station_survey_sigma_m * _child(seed, 1).standard_normal((S, 3)),
+            "clock_offset_s": settings.clock_offset_sigma_ms * 1e-3 * _child(seed, 2).standard_normal(S),
+            "clock_drift": settings.clock_drift_sigma_ms_h * 1e-3 / 3600.0 * _child(seed, 3).standard_normal(S),
+            "angle_bias_rad": settings.angle_bias_sigma_mrad * 1e-3 * _child(seed, 4).standard_normal((S, 2)),
+            "surface_refractivity_n": np.maximum(
+                n0 + settings.surface_refractivity_sigma_n * _child(seed, 5).standard_normal(S), 0.0)}
 
 
 def sample_times(settings: TrackingSettings, t_truth: np.ndarray) -> np.ndarray:
@@ -169,6 +220,47 @@ def truth_ecef(truth, frames: EarthFrames, t: np.ndarray):
     return frames.m50_to_ecef(t, r, v)
 
 
+def _observe(settings: TrackingSettings, truth, frames: EarthFrames, kinds, t_true, station,
+             geometry: StationGeometry, refractivity: np.ndarray):
+    """Noise-free values of rows (kind, true reception time, station index) in the world:
+    the geometry at the true station positions, with light time and refraction as set.
+    Returns (values, refraction range error, refraction elevation error)."""
+    kinds = np.asarray(kinds, dtype=str)
+    n = len(kinds)
+    r_m50_spline = CubicHermiteSpline(truth.t, truth.r_m50, truth.v_m50, axis=0)
+    r_e, v_e = truth_ecef(truth, frames, t_true)
+    values = predict(kinds, station, r_e, v_e, geometry)
+    if settings.light_time and n:
+        rho, rate, r_app = light.observe(r_m50_spline, frames, t_true, geometry.r_ecef[station],
+                                         with_rate=bool(np.any(kinds == "range_rate")))
+        ang = (kinds == "azimuth") | (kinds == "elevation")
+        values[ang] = predict(kinds[ang], station[ang], r_app[ang], v_e[ang], geometry)
+        values[kinds == "range"] = rho[kinds == "range"]
+        if rate is not None:
+            values[kinds == "range_rate"] = rate[kinds == "range_rate"]
+    delay = np.zeros(n)
+    bend = np.zeros(n)
+    if settings.troposphere and n:
+        rho_g = predict(np.full(n, "range"), station, r_e, v_e, geometry)
+        el_g = predict(np.full(n, "elevation"), station, r_e, v_e, geometry)
+        R = station_radius(np.radians([st.latitude_deg for st in settings.stations]),
+                           [st.altitude_m for st in settings.stations])[station]
+        H = np.full(n, settings.refractivity_scale_height_m)
+        delay, bend = refraction.trace(R, refractivity[station], H, rho_g, el_g)
+        values += np.where(kinds == "range", delay, 0.0) + np.where(kinds == "elevation", bend, 0.0)
+        rr = np.flatnonzero(kinds == "range_rate")
+        if len(rr):   # the delay's rate: a central difference of the traced delay (±0.5 s)
+            rate = np.zeros(len(rr))
+            for sign in (1.0, -1.0):
+                r2, v2 = truth_ecef(truth, frames, t_true[rr] + 0.5 * sign)
+                rho2 = predict(np.full(len(rr), "range"), station[rr], r2, v2, geometry)
+                el2 = predict(np.full(len(rr), "elevation"), station[rr], r2, v2, geometry)
+                rate += sign * refraction.trace(R[rr], refractivity[station[rr]], H[rr], rho2, el2)[0]
+            values[rr] += rate
+            delay[rr] = rate
+    return values, delay, bend
+
+
 def simulate(settings: TrackingSettings, truth, frames: EarthFrames,
              seed: np.random.SeedSequence) -> tuple[Tracking, dict]:
     """Radar measurements of ``truth`` and the errors drawn (SI, one entry per row or station).
@@ -176,39 +268,52 @@ def simulate(settings: TrackingSettings, truth, frames: EarthFrames,
     Rows are ordered by time, then station, then kind (in ``settings.kinds`` order).
     """
     stations = settings.stations_record()
-    geometry = StationGeometry.from_stations(stations)
+    surveyed = StationGeometry.from_stations(stations)
+    drawn = drawn_station_errors(settings, seed)
     n_st, kinds = len(settings.stations), list(settings.kinds)
+    # the true stations: the surveyed position plus the survey error (ENU → ECEF)
+    true_r = surveyed.r_ecef + np.einsum("sji,sj->si", surveyed.C_enu_ecef, drawn["survey_enu_m"].reshape(n_st, 3))
+    geometry = StationGeometry(true_r, surveyed.C_enu_ecef)
     t_all = sample_times(settings, np.asarray(truth.t, float)) if n_st else np.zeros(0)
-    r_ecef, v_ecef = truth_ecef(truth, frames, t_all) if len(t_all) else (np.zeros((0, 3)),) * 2
-    if not np.all(np.isfinite(r_ecef)):
-        bad = int(np.flatnonzero(~np.isfinite(r_ecef).all(axis=1))[0])
-        raise InputError(f"truth: non-finite position at t = {t_all[bad]:.3f} s")
 
-    # Visibility per (time, station), from the noise-free geometry.
+    # Visibility per (time, station), from the noise-free geometry at the true time.
     T, S = np.meshgrid(np.arange(len(t_all)), np.arange(n_st), indexing="ij")
     T, S = T.ravel(), S.ravel()
-    el = predict(np.full(len(T), "elevation"), S, r_ecef[T], v_ecef[T], geometry)
-    rng_geo = predict(np.full(len(T), "range"), S, r_ecef[T], v_ecef[T], geometry)
+    clock = drawn["clock_offset_s"][S] + drawn["clock_drift"][S] * (t_all[T] - settings.start_s)
+    t_true = np.clip(t_all[T] - clock, truth.t[0], truth.t[-1])
+    r_ecef, v_ecef = truth_ecef(truth, frames, t_true) if len(T) else (np.zeros((0, 3)),) * 2
+    if not np.all(np.isfinite(r_ecef)):
+        bad = int(np.flatnonzero(~np.isfinite(r_ecef).all(axis=1))[0])
+        raise InputError(f"truth: non-finite position at t = {t_true[bad]:.3f} s")
+    el = predict(np.full(len(T), "elevation"), S, r_ecef, v_ecef, geometry)
+    rng_geo = predict(np.full(len(T), "range"), S, r_ecef, v_ecef, geometry)
     visible = el >= np.radians(settings.elevation_mask_deg)
     if settings.max_range_m is not None:
         visible &= rng_geo <= settings.max_range_m
     for s_index, st in enumerate(settings.stations):
         for a, b in st.outages_s:
             visible &= ~((S == s_index) & (t_all[T] >= a) & (t_all[T] <= b))
-    T, S = T[visible], S[visible]
+    T, S, t_true = T[visible], S[visible], t_true[visible]
 
     # One row per visible (time, station) and kind.
     n_k = len(kinds)
     row_t = np.repeat(T, n_k)
     row_s = np.repeat(S, n_k)
     row_kind = np.tile(np.array(kinds, dtype=str), len(T))
-    geometric = predict(row_kind, row_s, r_ecef[row_t], v_ecef[row_t], geometry)
+    observed, tropo_range, tropo_elevation = _observe(settings, truth, frames, row_kind, np.repeat(t_true, n_k),
+                                                      row_s, geometry, drawn["surface_refractivity_n"])
+    # the error against the filter's h(x): the surveyed station at the tag time
+    r_tag, v_tag = truth_ecef(truth, frames, t_all[row_t]) if len(row_t) else (np.zeros((0, 3)),) * 2
+    geometric = predict(row_kind, row_s, r_tag, v_tag, surveyed)
 
     table_sigma = np.array([[settings.sigma(st, k) for k in kinds] for st in settings.stations]).reshape(n_st, n_k)
     table_bias = np.array([[st.bias(k) for k in kinds] for st in settings.stations]).reshape(n_st, n_k)
     range_bias = drawn_range_bias(settings, seed)
     if "range" in kinds:
         table_bias[:, kinds.index("range")] = range_bias
+    for a, kind in enumerate(("azimuth", "elevation")):
+        if kind in kinds:
+            table_bias[:, kinds.index(kind)] += drawn["angle_bias_rad"][:, a]
     k_idx = np.tile(np.arange(n_k), len(T))
     sigma = table_sigma[row_s, k_idx]
     bias = table_bias[row_s, k_idx]
@@ -219,8 +324,8 @@ def simulate(settings: TrackingSettings, truth, frames: EarthFrames,
     draw = rng.standard_normal(len(row_t))
     size = np.sign(draw) if settings.outlier_mode == "fixed" else draw
     outlier_error = np.where(outlier, settings.outlier_sigma_factor * sigma * size, 0.0)
-    error = bias + noise + outlier_error
-    value = geometric + error
+    value = observed + bias + noise + outlier_error
+    error = residual(row_kind, value, geometric)
     az = row_kind == "azimuth"
     value[az] = np.mod(value[az], 2.0 * np.pi)
 
@@ -228,11 +333,19 @@ def simulate(settings: TrackingSettings, truth, frames: EarthFrames,
                         stations=stations)
     si = "SI per kind (m, rad, m/s)"
     errors = {
-        "station_bias": (table_bias, si + "; rows = stations, columns = kinds"),
+        "station_bias": (table_bias, si + "; rows = stations, columns = kinds (angle biases drawn included)"),
         "range_bias_m": (range_bias, "m; per station, fixed offset + the draw"),
         "kinds": (np.array(kinds, dtype=str), "1"),
-        "error": (error, si + "; value - h(x) per row, before azimuth wrapping"),
+        "error": (error, si + "; value - h(x) per row (surveyed station, tag time)"),
         "noise": (noise, si),
         "outlier": (outlier, "1"),
+        "survey_enu_m": (drawn["survey_enu_m"], "m; true − surveyed station position, ENU per station"),
+        "clock_offset_s": (drawn["clock_offset_s"], "s; station clock − true time at start_s"),
+        "clock_drift": (drawn["clock_drift"], "s/s"),
+        "angle_bias_rad": (drawn["angle_bias_rad"], "rad; per station [azimuth, elevation], the draw"),
+        "surface_refractivity_n": (drawn["surface_refractivity_n"], "N units; per station, the day's"),
+        "troposphere_range_m": (tropo_range, "m per row (range rows: delay; range-rate rows: its rate m/s)"),
+        "troposphere_elevation_rad": (tropo_elevation, "rad per row: apparent − geometric elevation"),
     }
     return tracking, errors
+

@@ -1,0 +1,104 @@
+"""Closed-form tropospheric correction of radar range and elevation from the surface refractivity.
+
+What a trajectory analyst applies (the estimator's measurement modifier; the simulator ray
+traces instead, ``sim/sensors/refraction.py``):
+
+* the profile is exponential, N(h) = N_s·exp(−h/H), with the station's surface
+  refractivity N_s and the stated scale height H (ITU-R P.453: 7.35 km), or, H unset, the
+  CRPL exponential reference atmosphere (Bean & Thayer 1959, NBS Monograph 4; Bean &
+  Dutton, *Radio Meteorology*, 1966, §3.6), H fixed by the surface value:
+  ΔN = −7.32·exp(0.005577·N_s) per km, H = 1 km / ln(N_s / (N_s + ΔN));
+* straight ray in spherical geometry, h(s) ≈ s·sin E + s²/(2R) along the slant range s, so
+  the range error (one way) and the elevation error (apparent − geometric, for a target at
+  range ρ: a ray bend at s tilts the apparent direction by (1 − s/ρ) of it) are Gaussian
+  integrals (with a = sin E·√(R/2H), b = (ρ + R sin E)/√(2RH)):
+
+      ΔR = 1e-6·N_s·I₀,           I₀ = √(πRH/2)·[erfcx(a) − e^{a²−b²}·erfcx(b)]
+      ε  = 1e-6·N_s·cos E / H · (I₀ − I₁/ρ),   I₁ = RH·(1 − e^{−h(ρ)/H}) − R sin E · I₀
+
+  At high elevation and a target above the troposphere they reduce to the textbook
+  ΔR = 1e-6·N_s·H / sin E and ε = 1e-6·N_s·cot E (Bean & Dutton eq. 3.64 form).
+
+  evaluated along the mean ray elevation E + ε₀/2 (one refinement with the first bending
+  ε₀: the ray leaves at E + ε and meets the target near E). Against the world's ray trace
+  (same profile) this leaves 0.05 % of the bending and ≤ 2 % of the delay at 2°, 600 km.
+
+The correction is computed at the geometric elevation of the predicted line of sight.
+Neglected (the residual the world carries): the ray's own curvature beyond that
+refinement, the day's departure of N_s from the value told (estimated per station as
+relative scale states, ``estimator.station_parameters``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.special import erfcx
+
+
+def station_radius(lat_rad, alt_m) -> np.ndarray:
+    """Radius (m) of the local sphere the refractivity is stratified about: the Gaussian
+    radius of curvature √(M·N) of WGS-84 at the geodetic latitude, plus the height."""
+    from estimator.frames import WGS84
+    a, b = WGS84.semimajor_axis, WGS84.semiminor_axis
+    e2 = 1.0 - (b / a) ** 2
+    w = 1.0 - e2 * np.sin(np.asarray(lat_rad, float)) ** 2
+    return np.sqrt(a * (1.0 - e2) / w ** 1.5 * a / np.sqrt(w)) + np.asarray(alt_m, float)
+
+
+def crpl_scale_height_m(N_s) -> np.ndarray:
+    """Scale height (m) of the CRPL exponential reference atmosphere for surface refractivity N_s."""
+    N_s = np.asarray(N_s, float)
+    dN = -7.32 * np.exp(0.005577 * N_s)
+    return 1000.0 / np.log(N_s / (N_s + dN))
+
+
+def _straight_ray(N_s, R, H, rho, E):
+    sE = np.sin(E)
+    a = sE * np.sqrt(R / (2.0 * H))
+    b = (rho + R * sE) / np.sqrt(2.0 * R * H)
+    I0 = np.sqrt(np.pi * R * H / 2.0) * (erfcx(a) - np.exp(a * a - b * b) * erfcx(b))
+    h_rho = rho * sE + rho * rho / (2.0 * R)
+    I1 = R * H * (-np.expm1(-h_rho / H)) - R * sE * I0
+    return 1e-6 * N_s * I0, 1e-6 * N_s * np.cos(E) / H * (I0 - I1 / rho)
+
+
+def correction(N_s, R, rho, elevation, H=None):
+    """(range error m, elevation error rad) of rows: apparent − geometric (module docstring).
+
+    N_s surface refractivity (N units), R station radius (m), rho slant range (m),
+    elevation geometric elevation (rad), H scale height (m; None or 0: the CRPL value from
+    N_s); arrays of equal length. The integrals are taken along the mean ray elevation
+    E + ε₀/2 (ε₀ the first straight-ray bending): the ray leaves at E + ε and arrives
+    near E."""
+    N_s, R, rho, E = (np.asarray(x, float) for x in np.broadcast_arrays(N_s, R, rho, elevation))
+    H = np.broadcast_to(crpl_scale_height_m(N_s) if H is None else np.asarray(H, float), N_s.shape)
+    H = np.where(H > 0, H, crpl_scale_height_m(N_s))
+    _, bend0 = _straight_ray(N_s, R, H, rho, E)
+    return _straight_ray(N_s, R, H, rho, E + 0.5 * bend0)
+
+
+def modifier(kinds, stations, r_ecef, v_ecef, geometry, N_s, R_station, H, rate_step_s: float = 0.5):
+    """Per row: the correction to add to h(x) (range: delay; elevation: bending; range rate:
+    the delay's rate, by a central difference over ±``rate_step_s`` along v) and the range
+    correction alone (the partial of a relative refractivity error on range rows).
+
+    N_s, R_station, H : (S,) per station. Returns (correction, range part, elevation part)."""
+    from estimator import measurements as meas
+    kinds = np.asarray(kinds, dtype=str)
+    stations = np.asarray(stations, int)
+    n = len(kinds)
+
+    def at(r):
+        rho = meas.predict(np.full(n, "range"), stations, r, v_ecef, geometry)
+        el = meas.predict(np.full(n, "elevation"), stations, r, v_ecef, geometry)
+        return correction(N_s[stations], R_station[stations], rho, np.maximum(el, 1e-3), H[stations])
+
+    delay, bend = at(r_ecef)
+    is_rate = kinds == "range_rate"
+    if is_rate.any():
+        ahead = at(r_ecef + rate_step_s * v_ecef)[0]
+        behind = at(r_ecef - rate_step_s * v_ecef)[0]
+        delay = np.where(is_rate, (ahead - behind) / (2.0 * rate_step_s), delay)
+    range_part = np.where((kinds == "range") | is_rate, delay, 0.0)
+    elevation_part = np.where(kinds == "elevation", bend, 0.0)
+    return range_part + elevation_part, range_part, elevation_part
