@@ -334,12 +334,14 @@ class PlatformFit:
 
     def attitude_noise_gain(self, t) -> np.ndarray:
         """Variance of the fitted attitude's resolver error at t / that of one raw sample
-        (:func:`estimator.smoothing.value_noise_gain` of the attitude's bandwidth per knot;
-        1 where the bandwidth is unknown, gcv)."""
+        (:func:`estimator.smoothing.value_noise_gain` of the attitude's bandwidth per knot,
+        with the residual test's undetected-bias allowance when adaptive; 1 where the
+        bandwidth is unknown, gcv)."""
         h = self.attitude_bandwidth_s
         if np.any(~np.isfinite(h)):
             return np.ones(len(np.atleast_1d(t)))
-        return value_noise_gain(self.t_knots, h, np.clip(np.asarray(t, float), *self.span))
+        return value_noise_gain(self.t_knots, h, np.clip(np.asarray(t, float), *self.span),
+                                bias_allowance=self.options.smoothing == "adaptive")
 
     def _smooth_rotations(self, t, r_pb, sigma, iterations: int = 2):
         """Smooth attitudes in a local rotation-vector parametrization.

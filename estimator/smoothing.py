@@ -15,7 +15,8 @@ one global λ blurs roll reversals. Here λ varies along the flight:
    ρ(h) = 1 − 2A_kk + (AᵀA)_kk from the smoother's impulse response, by more than a
    chi-square margin (a local discrepancy principle, Morozov). Where it does, the fit
    is biased by the signal (a reversal): h is rejected there and within ±h of it.
-3. Each sample gets the largest h accepted there (and at every smaller h), and one
+3. Each sample gets the largest h accepted there (and at every smaller h), limited to
+   grow at most :data:`BANDWIDTH_SLOPE` s per s away from a smaller one, and one
    smoothing spline with per-sample weights w_k = (h_ref / h_k)⁴ gives the result, so
    quiescent stretches are smoothed hard and manoeuvres hardly at all.
 
@@ -43,6 +44,25 @@ MIN_WINDOW = 21
 
 SHORT_WINDOW = 7
 """Knots pooled in the narrow residual test (a kink in the signal biases only a few)."""
+
+
+BANDWIDTH_SLOPE = 0.25
+"""How fast (s of bandwidth per s of time) the bandwidth may grow away from a knot that
+got a small one. Without the limit, a few interpolated knots inside a stiff stretch fix
+the local slope with their own noise and the stiff spline carries that slope error over
+its whole bandwidth (measured: 890″ on sts1_nominal seed 9 at 958 s, h = 16 s)."""
+
+
+def lipschitz_envelope(t: np.ndarray, h: np.ndarray, slope: float) -> np.ndarray:
+    """The largest profile ≤ h with |h_k − h_j| ≤ slope·|t_k − t_j|: min_j (h_j + slope·|t_k − t_j|),
+    by a forward and a backward pass."""
+    out = np.asarray(h, float).copy()
+    dt = slope * np.diff(t)
+    for k in range(1, len(out)):
+        out[k] = min(out[k], out[k - 1] + dt[k - 1])
+    for k in range(len(out) - 2, -1, -1):
+        out[k] = min(out[k], out[k + 1] + dt[k])
+    return out
 
 
 @dataclass
@@ -124,7 +144,7 @@ def adaptive_smooth(t: np.ndarray, y: np.ndarray, sigma, *, ladder_s=BANDWIDTH_L
         if not still_ok.any():
             break
     h_floor = ladder_s[0] / 2.0
-    h_eff = np.maximum(accepted_h, h_floor)
+    h_eff = lipschitz_envelope(t, np.maximum(accepted_h, h_floor), BANDWIDTH_SLOPE)
     h_ref = float(np.max(h_eff))
     w_raw = (h_ref / h_eff) ** 4
     scale = n / w_raw.sum()              # keep the weights O(1) for conditioning
@@ -190,11 +210,14 @@ def value_noise_gains(h_over_dt: float, n_u: int = 20) -> np.ndarray:
     return np.sum(v * v, axis=1)
 
 
-def value_noise_gain(t_knots: np.ndarray, bandwidth_s: np.ndarray, t: np.ndarray) -> np.ndarray:
+def value_noise_gain(t_knots: np.ndarray, bandwidth_s: np.ndarray, t: np.ndarray,
+                     bias_allowance: bool = False) -> np.ndarray:
     """Per time ``t``, :func:`value_noise_gains` of the knot interval holding it, with the
     bandwidth of its nearer knot (``bandwidth_s`` per knot; 0 = interpolated) — the
     variance the smoothing/interpolation pipeline leaves of one knot's white noise.
-    The end taper and a bandwidth varying within the kernel's reach are neglected."""
+    ``bias_allowance`` adds :func:`undetected_bias_fraction` (adaptive smoothing, whose
+    bandwidth the residual test chose). The end taper and a bandwidth varying within the
+    kernel's reach are neglected."""
     t_knots = np.asarray(t_knots, float)
     t = np.clip(np.asarray(t, float), t_knots[0], t_knots[-1])
     k = np.clip(np.searchsorted(t_knots, t, side="right") - 1, 0, len(t_knots) - 2)
@@ -208,7 +231,19 @@ def value_noise_gain(t_knots: np.ndarray, bandwidth_s: np.ndarray, t: np.ndarray
         m = H == h
         table = value_noise_gains(float(h), n_u)
         out[m] = np.interp(u[m] * n_u, np.arange(n_u + 1), table)
+        if bias_allowance:
+            out[m] += undetected_bias_fraction(float(h))
     return out
+
+
+def undetected_bias_fraction(h_over_dt: float, columns: int = 3) -> float:
+    """Signal bias power / σ² the adaptive residual test cannot see at one standard
+    deviation of its statistic: ρ(h)·√(2/(m·W)), W the broad test window (knots) — what a
+    knot smoothed at bandwidth h may carry besides its smoothed noise (0 at h = 0)."""
+    if h_over_dt <= 0.0:
+        return 0.0
+    width = max(MIN_WINDOW, 2 * int(round(h_over_dt)) + 1)
+    return residual_fraction(round(h_over_dt, 6)) * float(np.sqrt(2.0 / (columns * width)))
 
 
 @lru_cache(maxsize=256)
