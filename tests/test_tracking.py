@@ -11,7 +11,7 @@ from pydantic import ValidationError
 from estimator.frames import WGS84, EarthFrames, geodetic_to_ecef
 from estimator.measurements import MODELS, StationGeometry, predict, residual
 from sim.sensors import SensorSettings
-from sim.sensors.tracking import Station, TrackingSettings, simulate
+from sim.sensors.tracking import EFFECTS_OFF, Station, TrackingSettings, simulate
 from sim.truth import Truth
 
 EPOCH = "1981-04-14T17:42:30"
@@ -20,7 +20,7 @@ STATIONS = [
     Station(name="PMUGU", latitude_deg=34.12, longitude_deg=-119.12, altitude_m=10.0, range_bias_m=5.0),
     Station(name="EAFB", latitude_deg=34.96, longitude_deg=-117.91, altitude_m=700.0),
 ]
-QUIET = dict(range_sigma_m=0.0, angle_sigma_mrad=0.0, range_rate_sigma_m_s=0.0)
+QUIET = dict(range_sigma_m=0.0, angle_sigma_mrad=0.0, range_rate_sigma_m_s=0.0, range_bias_sigma_m=0.0)
 
 
 def run(*args):
@@ -60,7 +60,7 @@ def truth(frames):
 
 def settings(**kw):
     base = dict(stations=STATIONS, kinds=["range", "azimuth", "elevation", "range_rate"],
-                start_s=450.0, sample_rate_hz=1.0, elevation_mask_deg=2.0)
+                start_s=450.0, sample_rate_hz=1.0, elevation_mask_deg=2.0, **EFFECTS_OFF)
     return TrackingSettings(**{**base, **kw})
 
 
@@ -145,7 +145,7 @@ def test_noise_bias_and_outliers_statistics(truth, frames):
 
 
 def test_station_bias_recovered(truth, frames):
-    s = settings(range_sigma_m=0.0, angle_sigma_mrad=0.0, range_rate_sigma_m_s=0.0)
+    s = settings(range_sigma_m=0.0, angle_sigma_mrad=0.0, range_rate_sigma_m_s=0.0, range_bias_sigma_m=0.0)
     unbiased = settings(**QUIET, stations=[st.model_copy(update={"range_bias_m": 0.0}) for st in STATIONS])
     a, ea = run(s, truth, frames, np.random.SeedSequence(1))
     b, _ = run(unbiased, truth, frames, np.random.SeedSequence(1))
@@ -231,7 +231,7 @@ def test_sts1_nominal_radars(sts1_truth):
     s = scenario.sensors.tracking
     frames = EarthFrames(scenario.epoch_utc, scenario.dut1_s)
     assert len(s.stations) == 3 and s.range_sigma_m == 5.0 and s.angle_sigma_mrad == 0.1
-    assert sorted(st.range_bias_m for st in s.stations) == [0.0, 0.0, 5.0]
+    assert s.range_bias_sigma_m == 5.0 and all(st.range_bias_m == 0.0 for st in s.stations)
     tr, err = run(s, truth, frames, seeds(scenario.seed)["tracking"])
     t_half = 0.5 * (truth.t[0] + truth.t[-1])
     assert tr.t.min() >= t_half                                        # blackout: first half untracked
@@ -240,7 +240,7 @@ def test_sts1_nominal_radars(sts1_truth):
     covered = np.isin(seconds, tr.t).mean()
     assert covered > 0.9, covered                                      # the tracked arc is continuous
     # noise off: the radar sees the truth geometry (pymap3d from the truth ECEF position)
-    quiet, _ = run(s.model_copy(update={**QUIET, "stations": [
+    quiet, _ = run(s.model_copy(update={**QUIET, **EFFECTS_OFF, "stations": [
         st.model_copy(update={"range_bias_m": 0.0}) for st in s.stations]}), truth, frames,
         np.random.SeedSequence(0))
     idx = np.searchsorted(truth.t, quiet.t)

@@ -6,7 +6,7 @@ frame, with the station R_s(t) = C_M50_ECEF(t)·r_s carried by the Earth's rotat
     bounce      t_B = t_R − |r(t_B) − R_s(t_R)| / c        (down leg, iterated)
     transmit    t_T = t_B − |r(t_B) − R_s(t_T)| / c        (up leg, iterated)
     range       ρ   = c·(t_R − t_T) / 2                    (round trip)
-    range rate  dρ/dt_R, by a central difference of the solved ρ (±1 ms)
+    range rate  dρ/dt_R, by a central difference of the solved ρ (±50 ms)
     angles      of the down-leg line of sight r(t_B) − R_s(t_R), in the station's frame at t_R
 
 (the vehicle's r(t) from the truth's cubic Hermite spline; station aberration, 1.5 µrad,
@@ -44,8 +44,12 @@ def solve(r_of_t, frames, t_R, r_station_ecef):
 
 
 def round_trip_range(r_of_t, frames, t_R, r_station_ecef):
-    _, t_T, _ = solve(r_of_t, frames, t_R, r_station_ecef)
-    return 0.5 * C_LIGHT * (np.asarray(t_R, float) - t_T)
+    """c·(t_R − t_T)/2, as the two legs' lengths (a difference of times ~1e3 s would keep
+    only ~1e-13 s: 30 µm)."""
+    t_B, t_T, r_B = solve(r_of_t, frames, t_R, r_station_ecef)
+    down = np.linalg.norm(r_B - _station_m50(frames, t_R, r_station_ecef), axis=1)
+    up = np.linalg.norm(r_B - _station_m50(frames, t_T, r_station_ecef), axis=1)
+    return 0.5 * (down + up)
 
 
 def observe(r_of_t, frames, t_R, r_station_ecef, with_rate: bool):
@@ -53,10 +57,10 @@ def observe(r_of_t, frames, t_R, r_station_ecef, with_rate: bool):
     frame of the bounce point (for the angles: ``predict`` of azimuth/elevation on it)."""
     t_R = np.asarray(t_R, float)
     t_B, t_T, r_B = solve(r_of_t, frames, t_R, r_station_ecef)
-    rho = 0.5 * C_LIGHT * (t_R - t_T)
+    rho = round_trip_range(r_of_t, frames, t_R, r_station_ecef)
     rate = None
     if with_rate:
-        h = 1e-3
+        h = 0.05
         rate = (round_trip_range(r_of_t, frames, t_R + h, r_station_ecef)
                 - round_trip_range(r_of_t, frames, t_R - h, r_station_ecef)) / (2 * h)
     r_apparent_ecef = frames.C_m50_ecef(t_R).inv().apply(r_B)

@@ -50,6 +50,10 @@ from sim.sensors import light_time as light
 from sim.sensors import refraction
 
 _KINDS = tuple(MEASUREMENT_UNITS)
+EFFECTS_OFF = {"light_time": False, "troposphere": False, "station_survey_sigma_m": 0.0,
+               "clock_offset_sigma_ms": 0.0, "clock_drift_sigma_ms_h": 0.0, "angle_bias_sigma_mrad": 0.0}
+"""``model_copy(update=EFFECTS_OFF)``: the radar rows are the filter's h(x) again (plus the
+range biases, noise and outliers) — the world before issue 17, for tests and studies."""
 
 
 class Station(StrictModel):
@@ -280,7 +284,9 @@ def simulate(settings: TrackingSettings, truth, frames: EarthFrames,
     T, S = np.meshgrid(np.arange(len(t_all)), np.arange(n_st), indexing="ij")
     T, S = T.ravel(), S.ravel()
     clock = drawn["clock_offset_s"][S] + drawn["clock_drift"][S] * (t_all[T] - settings.start_s)
-    t_true = np.clip(t_all[T] - clock, truth.t[0], truth.t[-1])
+    t_true = t_all[T] - clock
+    inside = (t_true >= truth.t[0]) & (t_true <= truth.t[-1])      # taken within the truth span
+    T, S, t_true = T[inside], S[inside], t_true[inside]
     r_ecef, v_ecef = truth_ecef(truth, frames, t_true) if len(T) else (np.zeros((0, 3)),) * 2
     if not np.all(np.isfinite(r_ecef)):
         bad = int(np.flatnonzero(~np.isfinite(r_ecef).all(axis=1))[0])
