@@ -146,25 +146,22 @@ class EstimatorOptions(BaseModel):
             raise ValueError("must be ≥ 0")
         return value
 
-    def range_bias_sigmas(self, n_stations: int) -> np.ndarray:
-        """The a-priori range-bias 1σ of each station (m)."""
-        value = self.prior_range_bias_m
+    def per_station(self, name: str, n_stations: int) -> np.ndarray:
+        """A field given as one value for every station or a list in /tracking/stations order."""
+        value = getattr(self, name)
         if isinstance(value, list):
             if len(value) != n_stations:
-                raise InputError(f"estimate.prior_range_bias_m: {len(value)} values for "
-                                 f"{n_stations} stations")
+                raise InputError(f"estimate.{name}: {len(value)} values for {n_stations} stations")
             return np.asarray(value, float)
         return np.full(n_stations, float(value))
 
+    def range_bias_sigmas(self, n_stations: int) -> np.ndarray:
+        """The a-priori range-bias 1σ of each station (m)."""
+        return self.per_station("prior_range_bias_m", n_stations)
+
     def surface_refractivities(self, n_stations: int) -> np.ndarray:
         """Each station's surface refractivity N_s (N units) for the troposphere correction."""
-        value = self.surface_refractivity_n
-        if isinstance(value, list):
-            if len(value) != n_stations:
-                raise InputError(f"estimate.surface_refractivity_n: {len(value)} values for "
-                                 f"{n_stations} stations")
-            return np.asarray(value, float)
-        return np.full(n_stations, float(value))
+        return self.per_station("surface_refractivity_n", n_stations)
 
     def term_sigmas(self) -> dict[str, float]:
         """A-priori 1σ of each error-term block, SI."""
