@@ -129,6 +129,11 @@ class Estimate:
     σ), ``rows_in_cost``, and when a step was taken ``step`` (its length) and
     ``cost_after_step``."""
     options_json: str = "{}"
+    station_parameters: np.ndarray = field(default_factory=lambda: np.zeros((0, 8)))
+    """(S, 8) the station parameters of ``estimator.station_parameters.NAMES``, SI (0 where
+    not a state)."""
+    station_parameters_sigma: np.ndarray = field(default_factory=lambda: np.zeros((0, 8)))
+    """(S, 8) their σ (the prior's for a considered one; 0 where not a state)."""
 
     def to_h5(self, parent: h5py.Group) -> h5py.Group:
         g = parent.require_group(f"estimate/{self.formulation}")
@@ -153,6 +158,12 @@ class Estimate:
         write_array(tg, "range_bias", self.range_bias_m, "m", description="per station")
         write_array(tg, "range_bias_sigma", self.range_bias_sigma_m, "m",
                     description="per station; 0 where not estimated")
+        if len(self.station_parameters):
+            from estimator.station_parameters import NAMES
+            for name, arr in (("station_parameters", self.station_parameters),
+                              ("station_parameters_sigma", self.station_parameters_sigma)):
+                write_array(tg, name, arr, "SI", description="per station: " + ", ".join(NAMES)
+                            + " (m, m, m, s, rad, rad, 1, 1); 0 where not a state")
         self.residuals.to_h5(g.require_group("residuals"))
         return g
 
@@ -176,7 +187,10 @@ class Estimate:
                    residuals=Residuals.from_h5(read_group(g, "residuals")),
                    iterations=int(g.attrs["iterations"]), converged=bool(g.attrs["converged"]),
                    history=json.loads(g.attrs.get("history_json", "[]")),
-                   options_json=str(g.attrs.get("options_json", "{}")))
+                   options_json=str(g.attrs.get("options_json", "{}")),
+                   **({"station_parameters": read_array(tg, "station_parameters"),
+                       "station_parameters_sigma": read_array(tg, "station_parameters_sigma")}
+                      if "station_parameters" in tg else {}))
 
     def corrections(self):
         """The solved gyro bias, accelerometer bias and scale factor as the preprocessor's

@@ -784,7 +784,9 @@ def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, term
                     terms_by_unit=by_unit if len(by_unit) > 1 else {},
                     range_bias_m=bias_out, range_bias_sigma_m=sd[layout.bias_offset:layout.bias_offset + nb],
                     residuals=residuals, iterations=iterations, converged=converged,
-                    history=history, options_json=json.dumps(options.model_dump(mode="json")))
+                    history=history, options_json=json.dumps(options.model_dump(mode="json")),
+                    station_parameters=(bias + full_x0[layout.bias_offset:])[nb:].reshape(nb, stpar.N_PARAM),
+                    station_parameters_sigma=sd[layout.param_offset:].reshape(nb, stpar.N_PARAM))
 
 
 # ------------------------------------------------------------------------- files
