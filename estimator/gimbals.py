@@ -9,9 +9,10 @@ the rebuilt C_b_P by δ_k about that gimbal's axis, which in body axes is
     u_k = C_b_case · R_1 ⋯ R_k · e_k          (R_j the j-th gimbal rotation)
 
 so independent resolver errors of 1σ s_k give the body-axis attitude error covariance
-W_b = Σ_k s_k² u_k u_kᵀ (full 3×3; it follows the gimbal angles). At zero gimbal angles
-with the 10.6° nav-base pitch: r²·[[2c²+s², 0, −cs], [0, 1, 0], [−cs, 0, c²+2s²]],
-c = cos 10.6°, s = sin 10.6° (off-diagonal −0.181·r²).
+W_b = Σ_k s_k² u_k u_kᵀ (full 3×3). With inner roll 0 the pitch, inner-roll and azimuth
+axes form an orthonormal triad, so for equal s_k = r it is r²·(I + x_c x_cᵀ), x_c the
+case x axis in the body, whatever the gimbal angles: r²·[[1+c², 0, −cs], [0, 1, 0],
+[−cs, 0, 1+s²]], c = cos 10.6°, s = sin 10.6° (off-diagonal −0.181·r²).
 """
 
 from __future__ import annotations

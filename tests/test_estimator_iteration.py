@@ -1,0 +1,93 @@
+"""The iterated filter–smoother (estimator.filter): each correction carried once, a damped
+Gauss–Newton step that never raises the MAP cost, the cost per iteration in history.
+
+Real sts1_nominal runs (shared JSBSim truth, real sensors, preprocessor, filterpy).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim.runner import run
+from test_estimator import variant
+
+from sim.sensors.platform_imu import ERRORS_OFF
+
+NEAR = {"estimate.prior_position_m": 20.0, "estimate.prior_velocity_mps": 0.02,
+        **{f"sensors.platform_imu.{name}": 0.0 for name in ERRORS_OFF}}
+"""An error-free IMU and an a-priori state close to the truth (drawn with these σ): the
+nominal stays within ~60 m of the truth through blackout, the problem is nearly linear
+and the first Gauss–Newton correction is already the converged solution; the station
+range biases (drawn, 5 m σ) are what the iteration solves."""
+
+
+def _run(sts1_truth, tmp_path, name, **changes):
+    scenario, truth = sts1_truth
+    return run(variant(scenario, **changes), tmp_path / f"{name}.h5", truth=truth)
+
+
+def _solved(result) -> np.ndarray:
+    """Range biases and every error term (SI), in units of their σ."""
+    est = result.estimate
+    values = [est.range_bias_m / est.range_bias_sigma_m]
+    values += [v / s for v, s in est.terms.values() if np.all(s > 0)]
+    return np.concatenate(values)
+
+
+@pytest.fixture(scope="module")
+def near(sts1_truth, tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("iteration")
+    return {m: _run(sts1_truth, tmp, f"near{m}", **NEAR, **({"estimate.max_iterations": m} if m else {}))
+            for m in (1, 0)}
+
+
+@pytest.fixture(scope="module")
+def default(sts1_truth, tmp_path_factory):
+    return _run(sts1_truth, tmp_path_factory.mktemp("iteration"), "default")
+
+
+def test_one_iteration_carries_the_first_correction_once(near):
+    """Near-linear problem: the single correction ≈ the converged solution (measured
+    within 1σ: the remaining nonlinearity); a correction applied twice would be off by
+    the whole solution (the drawn 5 m range biases against their ~0.4 m σ)."""
+    one, full = near[1].estimate, near[0].estimate
+    assert full.converged and not one.converged and one.iterations == 1
+    diff = _solved(near[1]) - _solved(near[0])
+    print(f"\nmax_iterations=1 vs converged: max |Δ| {np.max(np.abs(diff)):.3f}σ; "
+          f"converged solution max |x/σ| {np.max(np.abs(_solved(near[0]))):.2f}")
+    # a doubled correction would sit a whole solution (> 5σ) away from the converged one
+    assert np.max(np.abs(diff)) < 2.0
+    assert np.max(np.abs(_solved(near[0]))) > 5.0
+    assert near[1].summary["converged"] is False
+
+
+def test_two_iterations_from_the_km_prior(sts1_truth, default, tmp_path):
+    """The default 1 km / 1 m/s prior, stopped after two iterations: not converged, each of
+    the two corrections once — the range biases near the converged ones (the double
+    application gave −193 / −155 / −103 m), the MAP cost lowered by the step."""
+    two = _run(sts1_truth, tmp_path, "two", **{"estimate.max_iterations": 2})
+    e2, ec = two.estimate, default.estimate
+    assert not e2.converged and e2.iterations == 2 and ec.converged
+    sig = ec.range_bias_sigma_m
+    print(f"\nrange biases: 2 iterations {np.round(e2.range_bias_m, 2)}, converged "
+          f"{np.round(ec.range_bias_m, 2)} (σ {np.round(sig, 2)})")
+    assert np.all(np.abs(e2.range_bias_m - ec.range_bias_m) < 10.0 * sig)
+    h = e2.history
+    assert [s["iteration"] for s in h] == [1, 2] and h[0]["step"] > 0
+    assert h[0]["cost_after_step"] <= h[0]["cost"]
+    assert h[0] == ec.history[0]                  # the same first iteration as the converged run
+
+
+def test_cost_never_increases_and_is_recorded(near, default):
+    for result in (near[0], default):
+        h = result.estimate.history
+        print("\ncost per iteration:", [f"{s['cost']:.4g}" for s in h],
+              "steps:", [s.get("step") for s in h])
+        for s in h[:-1]:
+            assert s["cost_after_step"] <= s["cost"]
+        # on the same rows the next iteration starts where the step ended
+        for a, b in zip(h[:-1], h[1:]):
+            if a["rows_in_cost"] == b["rows_in_cost"]:
+                assert b["cost"] == pytest.approx(a["cost_after_step"], rel=1e-9)
+        assert h[-1]["max_correction_sigma"] < 0.01
