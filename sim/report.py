@@ -609,7 +609,8 @@ def mc_envelopes_figure(mc: MonteCarloResults):
     (dashed), for the BET (smoothed, blue) and the forward filter (orange); behind them
     the individual runs' BET 3-axis error magnitudes as thin grey lines (at most
     :data:`MC_RUN_LINES` runs). Each panel prints the group's σ-ratio (Monte Carlo rms
-    error / rms formal σ over all epochs; 1 for a consistent estimator) of both.
+    error / rms formal σ; 1 for a consistent estimator) of both, over all epochs and per
+    arc (tracked, untracked).
     The curves carry gids ``<bet|filter>:<rms_error|rms_sigma>:<group>``.
     """
     stats = mc.statistics
@@ -634,8 +635,12 @@ def mc_envelopes_figure(mc: MonteCarloResults):
         ax.grid(True, which="minor", alpha=0.1)
         ratio = lambda key: (stats.get(key) or {}).get(group)  # noqa: E731
         fmt = lambda v: "n/a" if v is None else f"{v:.2f}"  # noqa: E731
+        arc = lambda key, a: ((stats.get(key) or {}).get(a) or {}).get("sigma_ratio", {}).get(group)  # noqa: E731
         ax.text(0.01, 0.04, f"σ-ratio (rms error / rms σ)\nBET {fmt(ratio('sigma_ratio'))}   "
-                f"filter {fmt(ratio('filter_sigma_ratio'))}", transform=ax.transAxes, ha="left",
+                f"filter {fmt(ratio('filter_sigma_ratio'))}\n"
+                f"tracked arc: BET {fmt(arc('arcs', 'tracked'))}   filter {fmt(arc('filter_arcs', 'tracked'))}\n"
+                f"untracked: BET {fmt(arc('arcs', 'untracked'))}   filter {fmt(arc('filter_arcs', 'untracked'))}",
+                transform=ax.transAxes, ha="left",
                 va="bottom", fontsize=9, bbox=dict(boxstyle="round", fc="white", alpha=0.85),
                 gid=f"sigma_ratio:{group}")
     axes[-1].set_xlabel(_time_label(mc.epoch_utc))
@@ -657,7 +662,8 @@ def mc_nees_figure(mc: MonteCarloResults):
     Two panels, BET (smoothed) above and filter (forward) below: the average 9-state NEES
     over the N runs per epoch, the two-sided 95 % band χ²(9N)/N shaded between its limits
     (lines with gids ``nees_band_lo:<name>`` / ``nees_band_hi:<name>``), the expected value
-    9 dotted, and the fraction of epochs in band printed. A panel whose NEES spans more
+    9 dotted, and the fraction of epochs in band printed (whole entry, and per arc with each
+    arc's own band). A panel whose NEES spans more
     than two decades uses a log y-axis (the filter's typically, when it diverges).
     """
     stats = mc.statistics
@@ -676,8 +682,11 @@ def mc_nees_figure(mc: MonteCarloResults):
         if len(good) and good.max() > 100.0 * good.min():
             ax.set_yscale("log")
         frac = stats.get(key)
-        frac_text = "n/a" if frac is None else f"{100.0 * frac:.1f} %"
-        ax.text(0.01, 0.96, f"{title}: {frac_text} of {len(nees)} epochs in the band\n"
+        pct = lambda v: "n/a" if v is None else f"{100.0 * v:.1f} %"  # noqa: E731
+        arcs = stats.get("arcs" if name == "bet" else "filter_arcs") or {}
+        per_arc = "; ".join(f"{a} {pct((arcs.get(a) or {}).get('nees_in_band_fraction'))}"
+                            for a in ("tracked", "untracked"))
+        ax.text(0.01, 0.96, f"{title}: {pct(frac)} of {len(nees)} epochs in the band ({per_arc})\n"
                 f"band [{lo:.3g}, {hi:.3g}]", transform=ax.transAxes, ha="left", va="top",
                 fontsize=9, bbox=dict(boxstyle="round", fc="white", alpha=0.85), gid=f"in_band:{name}")
         ax.set_ylabel(f"{title}\naverage NEES (9 states), 1")
@@ -1072,6 +1081,14 @@ def _mc_tables(stats: dict) -> str:
     html.append(f"<tr><td>NEES in-band fraction (band {_fmt(band[0])}–{_fmt(band[1])})</td>"
                 f"{_cell('nees_in_band_fraction', stats.get('nees_in_band_fraction'))}"
                 f"{_cell('filter_nees_in_band_fraction', stats.get('filter_nees_in_band_fraction'))}</tr>")
+    for a in ("tracked", "untracked"):
+        for g, label in (("pos", "position"), ("vel", "velocity"), ("att", "attitude")):
+            html.append(f"<tr><td>{a} arc σ-ratio {label}</td>"
+                        f"{_cell(f'arcs.{a}.sigma_ratio.{g}', _get(stats, f'arcs.{a}.sigma_ratio.{g}'))}"
+                        f"{_cell(f'filter_arcs.{a}.sigma_ratio.{g}', _get(stats, f'filter_arcs.{a}.sigma_ratio.{g}'))}</tr>")
+        html.append(f"<tr><td>{a} arc NEES in-band fraction</td>"
+                    f"{_cell(f'arcs.{a}.nees_in_band_fraction', _get(stats, f'arcs.{a}.nees_in_band_fraction'))}"
+                    f"{_cell(f'filter_arcs.{a}.nees_in_band_fraction', _get(stats, f'filter_arcs.{a}.nees_in_band_fraction'))}</tr>")
     html.append("</table>")
     html += ['<table class="keys" id="mc-errors-table"><caption>Distribution over the runs of each '
              'run\'s error against truth (3-axis)</caption>',

@@ -205,10 +205,11 @@ def test_outliers_are_rejected(sts1_truth, tmp_path, nominal):
 
 
 def test_station_range_bias_is_estimated(sts1_truth, tmp_path):
-    r = run_variant(sts1_truth, tmp_path, "bias30", **{"sensors.tracking.stations.2.range_bias_m": 30.0})
+    r = run_variant(sts1_truth, tmp_path, "bias30", **{"sensors.tracking.stations.2.range_bias_m": 30.0,
+                                                       "estimate.prior_range_bias_m": 30.0})
     rb = r.summary["terms"]["range_bias_m"]
     print(f"\nrange biases {np.round(rb['estimate'], 2)} ± {np.round(rb['sigma'], 2)} m (true {rb['true']})")
-    assert abs(rb["z"][2]) <= 3.0 and abs(rb["estimate"][2] - 30.0) < 3.0
+    assert abs(rb["z"][2]) <= 3.0 and abs(rb["estimate"][2] - rb["true"][2]) < 3.0 and rb["true"][2] > 15.0
     assert r.summary["bet"]["tracked_pos_rms_m"] <= 3.0
 
 

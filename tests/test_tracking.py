@@ -20,7 +20,7 @@ STATIONS = [
     Station(name="PMUGU", latitude_deg=34.12, longitude_deg=-119.12, altitude_m=10.0, range_bias_m=5.0),
     Station(name="EAFB", latitude_deg=34.96, longitude_deg=-117.91, altitude_m=700.0),
 ]
-QUIET = dict(range_sigma_m=0.0, angle_sigma_mrad=0.0, range_rate_sigma_m_s=0.0)
+QUIET = dict(range_sigma_m=0.0, angle_sigma_mrad=0.0, range_rate_sigma_m_s=0.0, range_bias_sigma_m=0.0)
 
 
 def run(*args):
@@ -122,7 +122,7 @@ def test_elevation_mask_blackout_and_ordering(truth, frames):
 
 
 def test_noise_bias_and_outliers_statistics(truth, frames):
-    s = settings(sample_rate_hz=10.0, outlier_fraction=0.02)
+    s = settings(sample_rate_hz=10.0, outlier_fraction=0.02, range_bias_sigma_m=0.0)
     tr, err = run(s, truth, frames, np.random.SeedSequence(5))
     quiet, _ = run(s.model_copy(update={**QUIET, "outlier_fraction": 0.0}), truth, frames,
                         np.random.SeedSequence(5))
@@ -145,7 +145,7 @@ def test_noise_bias_and_outliers_statistics(truth, frames):
 
 
 def test_station_bias_recovered(truth, frames):
-    s = settings(range_sigma_m=0.0, angle_sigma_mrad=0.0, range_rate_sigma_m_s=0.0)
+    s = settings(**QUIET)
     unbiased = settings(**QUIET, stations=[st.model_copy(update={"range_bias_m": 0.0}) for st in STATIONS])
     a, ea = run(s, truth, frames, np.random.SeedSequence(1))
     b, _ = run(unbiased, truth, frames, np.random.SeedSequence(1))
@@ -154,6 +154,37 @@ def test_station_bias_recovered(truth, frames):
     assert np.allclose(d[rng_rows & (a.station == 1)], 5.0, atol=1e-9)
     assert np.all(d[~(rng_rows & (a.station == 1))] == 0.0)
     assert ea["station_bias"][1, 0] == 5.0
+
+
+def test_range_biases_drawn_per_run_and_station(truth, frames):
+    """Each station's range bias = its fixed offset + N(0, σ²) with its own σ (the section's
+    or the station's override), from a stream of its own: the noise draws do not change,
+    the sample over seeds has the stated σ (χ² band), and the error record carries it."""
+    stations = [STATIONS[0], STATIONS[1], STATIONS[2].model_copy(update={"range_bias_sigma_m": 20.0})]
+    s = settings(stations=stations, range_bias_sigma_m=3.0, range_sigma_m=0.0, angle_sigma_mrad=0.0,
+                 range_rate_sigma_m_s=0.0)
+    none = settings(stations=STATIONS, **QUIET)            # no override: nothing drawn
+    quiet, _ = run(none, truth, frames, np.random.SeedSequence(0))
+    draws = []
+    for seed in range(60):
+        tr, err = run(s, truth, frames, np.random.SeedSequence(seed))
+        d = tr.value - quiet.value
+        rows = tr.kind == "range"
+        fixed = np.array([0.0, 5.0, 0.0])                    # quiet carries the fixed offsets
+        for i in range(3):
+            assert np.allclose(d[rows & (tr.station == i)], err["range_bias_m"][i] - fixed[i], atol=1e-6)
+        assert np.all(d[~rows] == 0.0)                       # the other kinds are untouched
+        draws.append(err["range_bias_m"] - fixed)
+    draws = np.array(draws)
+    from scipy.stats import chi2
+    lo, hi = chi2.ppf([0.001, 0.999], 60) / 60
+    for i, sigma in enumerate((3.0, 3.0, 20.0)):
+        ratio = np.mean(draws[:, i] ** 2) / sigma ** 2
+        assert lo < ratio < hi, (i, ratio)
+    # the noise stream is the same with and without the biases drawn
+    a, _ = run(settings(stations=stations, range_bias_sigma_m=3.0), truth, frames, np.random.SeedSequence(9))
+    b, _ = run(settings(stations=stations, range_bias_sigma_m=0.0), truth, frames, np.random.SeedSequence(9))
+    assert np.array_equal(a.value[a.kind != "range"], b.value[b.kind != "range"])
 
 
 def test_same_seed_identical(truth, frames):
@@ -231,7 +262,7 @@ def test_sts1_nominal_radars(sts1_truth):
     s = scenario.sensors.tracking
     frames = EarthFrames(scenario.epoch_utc, scenario.dut1_s)
     assert len(s.stations) == 3 and s.range_sigma_m == 5.0 and s.angle_sigma_mrad == 0.1
-    assert sorted(st.range_bias_m for st in s.stations) == [0.0, 0.0, 5.0]
+    assert [st.range_bias_m for st in s.stations] == [0.0, 0.0, 0.0] and s.range_bias_sigma_m == 5.0
     tr, err = run(s, truth, frames, seeds(scenario.seed)["tracking"])
     t_half = 0.5 * (truth.t[0] + truth.t[-1])
     assert tr.t.min() >= t_half                                        # blackout: first half untracked
