@@ -42,7 +42,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Callable, Literal
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
@@ -330,7 +330,6 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
         units, unit_index, first = (int(feed[0]),), None, [0]
     U = len(units)
     layout = build_layout(options, len(tracking.stations.name), stations[kinds == "range"], units)
-    n = layout.n
     term_sig = options.term_sigmas()
 
     # a-priori values (kept fixed across iterations: MAP Gauss–Newton)
@@ -344,9 +343,6 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
                               options.range_bias_sigmas(layout.n_stations) ** 2])
     P0 = np.diag(P0_full[layout.full_index])
 
-    history: list[dict] = []
-    postfit_reject = np.zeros(len(rows), bool)
-    converged = False
     Qs = _process_noise(t[epoch_index], layout, options)      # the same every iteration
     R_P_b = Rotation.from_quat(strapdown.q_platform_body[first], scalar_first=True)
     if unit_index is None:
@@ -355,19 +351,27 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     def nominal_at(point: InitialPoint, previous):
         """The nominal integrated from ``point`` and the platform of each unit in M50."""
         C_mp = (point.R0 * R_x0_P).as_matrix()
-        if previous is None and U > 1:                 # the attitude where later units take over
-            previous = integrate(t, inputs.w_x, inputs.f_x, point.r0, point.v0,
-                                 point.R0.as_quat(scalar_first=True), frames,
-                                 gravity_degree=options.gravity_degree)
+        prev = None if previous is None else previous[0]
+        if prev is None and U > 1:                     # the attitude where later units take over
+            prev = integrate(t, inputs.w_x, inputs.f_x, point.r0, point.v0,
+                             point.R0.as_quat(scalar_first=True), frames,
+                             gravity_degree=options.gravity_degree)
         # each later unit's platform in M50: the body attitude where it takes over times its
         # resolver attitude there (from the previous nominal; the terms are small, so an
         # arcminute here is immaterial)
-        C_mps = np.stack([C_mp] + [(Rotation.from_quat(previous.q[j_u], scalar_first=True) * R_P_b[u].inv())
+        C_mps = np.stack([C_mp] + [(Rotation.from_quat(prev.q[j_u], scalar_first=True) * R_P_b[u].inv())
                                    .as_matrix() for u, j_u in enumerate(first) if u > 0])
         nom = integrate(t, inputs.w_x, inputs.f_x, point.r0, point.v0, point.R0.as_quat(scalar_first=True),
                         frames, C_m50_platform=C_mps, terms=[ErrorTerms.from_vector(x) for x in point.terms],
                         gravity_degree=options.gravity_degree, unit_index=unit_index)
         return nom, C_mps
+
+    def linearize(state, point: InitialPoint):
+        nom, C_mps = state
+        Phi_nn, Phi_ne = transition(nom, C_mps, epoch_index, frames, max_step_s=options.transition_step_s,
+                                    gravity_degree=options.gravity_degree, unit_index=unit_index)
+        y, H = _linearize_rows(nom, j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout)
+        return _full_transitions(Phi_nn, Phi_ne, layout), y, H
 
     def prior_offset(point: InitialPoint) -> np.ndarray:
         """Prior mean − ``point`` in error-state coordinates (active states)."""
@@ -375,23 +379,85 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
                                 -point.terms.ravel(), -point.bias])
         return full0[layout.full_index]
 
-    def residuals_at(nom, point: InitialPoint) -> np.ndarray:
-        return _linearize_rows(nom, j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout)[0]
+    def residuals_at(state, point: InitialPoint) -> np.ndarray:
+        return _linearize_rows(state[0], j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout)[0]
 
-    point = InitialPoint(r_prior.copy(), v_prior.copy(), R_prior, np.zeros((U, 15)), np.zeros(layout.n_stations))
-    nominal, C_mps = nominal_at(point, None)
+    def moved(point: InitialPoint, dx: np.ndarray) -> InitialPoint:
+        full = np.zeros(layout.full_n)
+        full[layout.full_index] = dx
+        return point.moved(full, layout)
+
+    start = InitialPoint(r_prior.copy(), v_prior.copy(), R_prior, np.zeros((U, 15)), np.zeros(layout.n_stations))
+    problem = Problem(start=start, nominal_at=nominal_at, linearize=linearize, residuals=residuals_at,
+                      prior_offset=prior_offset, moved=moved)
+    out = iterate(problem, P0, Qs, sigma, row_epoch, options, layout)
+    residuals = Residuals(t=t_m[rows], station=stations, kind=kinds, value=z, sigma=sigma,
+                          innovation=out.innovation, nis=out.nis, postfit=out.postfit, accepted=out.accepted,
+                          reason=out.reason)
+    nominal, C_mps = out.state
+    return _result(options, layout, nominal, inputs, epoch_index, out.Xs, out.Ps, out.xs, out.Pss,
+                   out.point.terms, out.point.bias, list(C_mps), strapdown, residuals, out.iterations,
+                   out.converged, out.history, dominant)
+
+
+# ------------------------------------------------------------------------- the generic iteration
+
+@dataclass
+class Problem:
+    """What a formulation hands the generic iteration (:func:`iterate`). ``point`` is the
+    formulation's own record of what the iteration moves (its initial state, error terms,
+    biases); ``state`` is whatever :attr:`nominal_at` returns (the integrated nominal and
+    what its linearization needs)."""
+
+    start: object
+    nominal_at: Callable          # (point, previous state or None) → state
+    linearize: Callable           # (state, point) → (Φ (E, n, n), pre-fit residuals y (R,), H (R, n))
+    residuals: Callable           # (state, point) → pre-fit residuals y (R,) (no Jacobians)
+    prior_offset: Callable        # point → prior mean − point, (n,) error-state coordinates
+    moved: Callable               # (point, δx (n,)) → the point corrected by δx
+
+
+@dataclass
+class IterationResult:
+    """The last iteration: its point and nominal state, filtered (Xs, Ps) and smoothed
+    (xs, Pss) error states per epoch, the residual rows, and the history."""
+
+    point: object
+    state: object
+    Xs: np.ndarray
+    Ps: np.ndarray
+    xs: np.ndarray
+    Pss: np.ndarray
+    innovation: np.ndarray
+    nis: np.ndarray
+    postfit: np.ndarray
+    accepted: np.ndarray
+    reason: np.ndarray
+    iterations: int
+    converged: bool
+    history: list[dict]
+
+
+def iterate(problem: Problem, P0: np.ndarray, Qs: np.ndarray, sigma: np.ndarray, row_epoch: np.ndarray,
+            options: EstimatorOptions, layout: StateLayout) -> IterationResult:
+    """Iterated filter–smoother, any formulation: filterpy forward pass (scalar updates,
+    NIS gating) and RTS smoother on the linearization about the nominal; the smoothed
+    correction at t0 moves the point by a damped Gauss–Newton step (the largest of
+    :data:`LINE_SEARCH_STEPS` that does not raise :func:`map_cost` on the same rows); stop
+    when every correction is below ``convergence_sigma`` of its σ, after
+    ``max_iterations`` (the result is then the last nominal ⊕ its own correction: each
+    correction carried once), or when no step lowers the cost."""
+    history: list[dict] = []
+    postfit_reject = np.zeros(len(sigma), bool)
+    converged = False
     P0_diag = np.diag(P0)
+    point = problem.start
+    state = problem.nominal_at(point, None)
     for iteration in range(1, options.max_iterations + 1):
-        Phi_nn, Phi_ne = transition(nominal, C_mps, epoch_index, frames,
-                                    max_step_s=options.transition_step_s,
-                                    gravity_degree=options.gravity_degree, unit_index=unit_index)
-        Fs = _full_transitions(Phi_nn, Phi_ne, layout)
-        y_pre, H = _linearize_rows(nominal, j, dt_row, kinds, stations, z, point.bias, geometry, frames,
-                                   layout)
-        x0 = prior_offset(point)
-        forward = _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options,
-                           layout)
-        kf, Xs, Ps, innov, nis, accepted, reason = forward
+        Fs, y_pre, H = problem.linearize(state, point)
+        x0 = problem.prior_offset(point)
+        kf, Xs, Ps, innov, nis, accepted, reason = _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch,
+                                                            postfit_reject, options, layout)
         xs, Pss, _, _ = kf.rts_smoother(Xs, Ps, Fs, Qs)
         dx0 = xs[0, :, 0]
         ratio = float(np.max(np.abs(dx0) / np.sqrt(np.diag(Pss[0]))))
@@ -406,14 +472,10 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
             break
         if iteration == options.max_iterations:
             break        # unconverged: the result is this nominal ⊕ this correction (applied once)
-        # damped Gauss–Newton: the largest step α·dx0 (α = 1, ½, ¼ …) that does not increase
-        # the MAP cost on the same rows; the nominal is re-integrated there and re-linearized
-        full = np.zeros(layout.full_n)
-        full[layout.full_index] = dx0
         for alpha in LINE_SEARCH_STEPS:
-            trial = point.moved(alpha * full, layout)
-            trial_nominal, trial_C = nominal_at(trial, nominal)
-            trial_cost = map_cost(prior_offset(trial), P0_diag, residuals_at(trial_nominal, trial),
+            trial = problem.moved(point, alpha * dx0)
+            trial_state = problem.nominal_at(trial, state)
+            trial_cost = map_cost(problem.prior_offset(trial), P0_diag, problem.residuals(trial_state, trial),
                                   sigma, in_cost)
             if trial_cost <= cost:
                 break
@@ -422,16 +484,11 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
             break        # no step lowers the cost: stop (not converged) rather than climb
         step["step"] = alpha
         step["cost_after_step"] = trial_cost
-        point, nominal, C_mps = trial, trial_nominal, trial_C
+        point, state = trial, trial_state
         postfit_reject = np.abs(postfit) > options.gate_sigma * sigma
         postfit_reject &= accepted | (reason == "post-fit")
-
-    residuals = Residuals(t=t_m[rows], station=stations, kind=kinds, value=z, sigma=sigma,
-                          innovation=innov, nis=nis, postfit=postfit, accepted=accepted,
-                          reason=reason)
-    C_unit = list(C_mps)
-    return _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, point.terms,
-                   point.bias, C_unit, strapdown, residuals, iteration, converged, history, dominant)
+    return IterationResult(point, state, Xs, Ps, xs, Pss, innov, nis, postfit, accepted, reason,
+                           iteration, converged, history)
 
 
 LINE_SEARCH_STEPS = (1.0, 0.5, 0.25, 0.125, 0.0625, 0.03125)
