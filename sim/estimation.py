@@ -18,7 +18,7 @@ import math
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from estimator.filter import SENSOR_DEFAULTS, EstimatorOptions
+from estimator.filter import EstimatorOptions
 from estimator.records import InitialState
 
 
