@@ -82,3 +82,21 @@ def test_value_noise_gain_against_monte_carlo_of_the_spline_pipeline(h_over_dt):
     print(f"\nH = {h_over_dt}: MC {np.round(mc, 4).tolist()} model {np.round(model, 4).tolist()}")
     # variance from 600 draws: relative sampling σ √(2/600) = 5.8 %
     np.testing.assert_allclose(mc, model, rtol=4.0 * np.sqrt(2.0 / runs))
+
+
+def test_adaptive_smoothing_bet_attitude_and_its_sigma(sts1_truth, tmp_path):
+    """sts1_nominal (seed 1) with ``preprocess.smoothing: adaptive``: the BET attitude on the
+    tracked arc ≤ 18″ and inside its own 3σ at ≥ 99 % of the epochs (measured 15.7″, σ 17.0″,
+    0.9989; before the gimbal covariance, the noise gain and the bandwidth slope limit:
+    16.9″ against a σ of 27.3″ and 0.974)."""
+    from sim.runner import run
+    from test_estimator import variant
+    scenario, truth = sts1_truth
+    r = run(variant(scenario, **{"preprocess.smoothing": "adaptive"}), tmp_path / "adaptive.h5", truth=truth)
+    b = r.summary["bet"]
+    att, sig = b["tracked_att_rms_deg"] * 3600.0, b["tracked_sigma_att_rms_deg"] * 3600.0
+    print(f"\nadaptive: tracked attitude {att:.1f}″ (σ {sig:.1f}″), whole {b['att_rms_deg'] * 3600:.1f}″, "
+          f"within 3σ att {b['within_3sigma_att']:.4f}")
+    assert att <= 18.0 and b["within_3sigma_att"] >= 0.99
+    assert 0.8 <= att / sig <= 1.25                      # the σ follows the preprocessor
+    assert b["att_rms_deg"] * 3600.0 <= 25.0             # no drift over the entry (was 27.5″, 126″ on seed 9)
