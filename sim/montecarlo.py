@@ -32,35 +32,18 @@ import math
 import shutil
 import time
 from pathlib import Path
-from typing import Literal
 
 import h5py
 import numpy as np
 import yaml
-from pydantic import Field
 from scipy.stats import chi2
 
 from estimator.errors import InputError
 from estimator.h5store import atomic_h5, write_array
-from sim.schema import StrictModel
 
 GROUPS = {"pos": slice(0, 3), "vel": slice(3, 6), "att": slice(6, 9)}
 RUN_FIELDS = ("t", "bet_error", "bet_sigma", "bet_nees", "filter_error", "filter_sigma", "filter_nees")
 FORMAT = "bet-montecarlo-1"
-
-
-class MonteCarloSettings(StrictModel):
-    """The ``montecarlo`` section of a scenario: what is dispersed besides the sensors
-    (which always are), with the 1σ of each dispersion."""
-
-    disperse: list[Literal["entry_state", "atmosphere"]] = []
-    entry_altitude_m: float = Field(500.0, ge=0.0)
-    entry_speed_mps: float = Field(5.0, ge=0.0)
-    entry_flight_path_deg: float = Field(0.02, ge=0.0)
-    entry_heading_deg: float = Field(0.05, ge=0.0)
-    entry_latitude_deg: float = Field(0.02, ge=0.0)
-    entry_longitude_deg: float = Field(0.02, ge=0.0)
-    atmosphere_delta_t_k: float = Field(5.0, ge=0.0, description="1σ of the temperature bias")
 
 
 # ------------------------------------------------------------------------- one run

@@ -19,9 +19,9 @@ from estimator.errors import InputError
 from estimator.frames import parse_epoch_utc
 from estimator.filter import EstimatorOptions
 from estimator.preprocess import PreprocessOptions
-from sim.montecarlo import MonteCarloSettings
+from sim.montecarlo_settings import MonteCarloSettings
 from sim.schema import StrictModel
-from sim.sweep import SweepSettings
+from sim.sweep_settings import SweepSettings
 from sim.sensors import SensorSettings
 from sim.truth import TruthSettings
 
@@ -192,7 +192,8 @@ def _field_path(err) -> tuple:
     return tuple(p for p in err["loc"] if not (isinstance(p, str) and _UNION_TAG.match(p)))
 
 
-def _format_error(path, exc: ValidationError) -> str:
+def format_validation_error(path, exc: ValidationError) -> str:
+    """One line ``PATH: field.path: reason (+N more)`` for a pydantic validation error."""
     errors = exc.errors()
     field = _field_path(errors[0])
     # a union field ("one value or one per unit"): report the member the value was meant
@@ -263,7 +264,7 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ())
     try:
         return Scenario.model_validate(data)
     except ValidationError as exc:
-        raise InputError(_format_error(path, exc)) from None
+        raise InputError(format_validation_error(path, exc)) from None
 
 
 def _flatten(node, prefix: str = "") -> dict:

@@ -17,27 +17,15 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
-from typing import Any, Literal
 
 import numpy as np
 import yaml
-from pydantic import Field
 
 from estimator.errors import InputError
 from estimator.filter import FORMULATIONS
 from sim.montecarlo import RunStore, per_run_timing, run_tasks, statistics
-from sim.schema import StrictModel
 
 FORMAT = "bet-sweep-1"
-
-
-class SweepSettings(StrictModel):
-    """The ``sweep`` section: the swept field (dotted key), its values, runs per point."""
-
-    param: str = Field(min_length=1)
-    values: list[Any] = Field(min_length=1)
-    runs: int = Field(1, ge=1)
-    formulations: list[Literal["hybrid", "classical", "classical_no_misalignment"]] = list(FORMULATIONS)
 
 
 def parse_param(text: str) -> tuple[str, list]:
@@ -60,7 +48,7 @@ def point_scenario(scenario, key: str, value, formulation: str):
     or value raises InputError naming the key."""
     from pydantic import ValidationError
 
-    from sim.scenario import Scenario, _format_error, apply_override
+    from sim.scenario import Scenario, apply_override, format_validation_error
     data = scenario.model_dump(mode="json")
     apply_override(data, f"{key}={json.dumps(value)}")
     apply_override(data, f"estimate.formulation={formulation}")
@@ -68,7 +56,7 @@ def point_scenario(scenario, key: str, value, formulation: str):
     try:
         return Scenario.model_validate(data)
     except ValidationError as exc:
-        raise InputError(_format_error(f"--param {key}={value!r}", exc)) from None
+        raise InputError(format_validation_error(f"--param {key}={value!r}", exc)) from None
 
 
 def sweep(scenario, key: str, values: list, output: Path, *, runs: int = 1,
