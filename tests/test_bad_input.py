@@ -19,7 +19,8 @@ import h5py
 import numpy as np
 import pytest
 
-from sim.cli import _dumps, main
+from sim.cli import main
+from sim.commands.common import dumps
 from sim.results import results_file
 from sim.sensors import sense
 from conftest import ROOT, STS1_NOMINAL
@@ -192,7 +193,7 @@ def test_nan_and_inf_preprocess_options_are_refused(flags, field, sensors, tmp_p
 def test_json_output_never_holds_nan():
     summary = {"strapdown": {"rate_rms_dps": float("nan"), "accel_max_mg": np.float64("inf")},
                "runs": [1.0, float("-inf")], "ok": 2}
-    text = _dumps(summary)
+    text = dumps(summary)
     assert json.loads(text) == {"strapdown": {"rate_rms_dps": None, "accel_max_mg": None},
                                 "runs": [1.0, None], "ok": 2}
     assert "NaN" not in text and "Infinity" not in text

@@ -1,0 +1,57 @@
+"""What the ``bet`` commands share: the scenario argument and its ``--set`` overrides, the
+default and checked output paths, and strict JSON for stdout. (Error reporting — one
+``bet: error:`` line, exit 2 — is sim.cli.main's, around every command.)"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+
+def with_scenario(parser):
+    """Add the ``scenario`` argument and the repeatable ``--set KEY=VALUE`` to ``parser``."""
+    parser.add_argument("scenario", type=Path, help="scenario YAML file")
+    parser.add_argument("--set", action="append", metavar="KEY=VALUE",
+                        help="override a scenario field, e.g. --set truth.step_s=0.005 (repeatable)")
+    return parser
+
+
+def scenario_of(args):
+    """The scenario of ``args.scenario`` with its ``--set`` overrides (sim.scenario.load_scenario)."""
+    from sim.scenario import load_scenario
+    return load_scenario(args.scenario, args.set or ())
+
+
+def default_output(args, scenario, suffix: str = "") -> Path:
+    """``results/<scenario><suffix>.h5``; with ``--set`` overrides that change the scenario
+    ``results/<scenario>-<digest><suffix>.h5`` (sim.scenario.output_stem), so a study never
+    overwrites the baseline's results. The hashed name is announced on stderr on success."""
+    from sim.scenario import output_stem
+    stem = output_stem(args.scenario, args.set or (), scenario)
+    path = Path("results") / f"{stem}{suffix}.h5"
+    if stem != scenario.name:
+        args.notes.append(f"bet: output: {path} (default name for these --set overrides; -o names another)")
+    return path
+
+
+def checked_output(output, *inputs, flag: str = "-o", directory: bool = False) -> Path:
+    """The checked output location (before any work): never an input, writable (h5store.check_output)."""
+    from estimator.h5store import check_output
+    return check_output(output, inputs, flag=flag, directory=directory)
+
+
+def finite_json(value):
+    """``value`` with every NaN/±inf float replaced by None (JSON has no NaN: printed as null)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: finite_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [finite_json(v) for v in value]
+    return value
+
+
+def dumps(value) -> str:
+    """One JSON object for stdout: strict JSON (non-finite numbers as null)."""
+    import json
+    return json.dumps(finite_json(value), allow_nan=False)

@@ -1,0 +1,79 @@
+"""``bet estimate``: strapdown data + tracking → BET (filter and smoother)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from estimator.errors import InputError
+from sim.commands.common import checked_output, dumps
+
+
+def handle(args) -> int:
+    import json
+    import time
+
+    import h5py
+    from estimator.filter import estimate, options_from, read_inputs
+    from estimator.h5store import atomic_h5, open_h5
+    source = args.file
+    output = args.output or source.with_name(source.stem + ".bet.h5")
+    checked_output(output, source, args.tracking)
+    fields = {"formulation": args.formulation} if args.formulation else {}
+    options = options_from(fields)
+    strapdown, tracking, initial, frames = read_inputs(source, args.tracking)
+    start = time.perf_counter()
+    try:
+        est = estimate(strapdown, tracking, initial, frames, options)
+    except InputError as exc:
+        blame = args.tracking if (args.tracking and str(exc).startswith("tracking")) else source
+        raise InputError(f"{blame}: {exc}") from None
+    elapsed = time.perf_counter() - start
+    from sim.score import residual_counts
+    summary = {"file": str(source), "formulation": est.formulation, "iterations": est.iterations,
+               "converged": est.converged, "timing": {"estimate_s": round(elapsed, 3)},
+               "residuals": residual_counts(est.residuals), "output": str(output)}
+    with open_h5(source) as f:
+        if "truth" in f:
+            from sim.score import score_estimate
+            from sim.truth import Truth
+            summary.update(score_estimate(est, Truth.from_h5(f)))
+    with atomic_h5(output) as out, h5py.File(source, "r") as f:
+        for key, value in f.attrs.items():
+            out.attrs[key] = value
+        for name in f:
+            if name != "estimate":
+                f.copy(name, out)
+        if "estimate" in f:
+            for name in f["estimate"]:
+                if name != est.formulation:
+                    f.copy(f"estimate/{name}", out.require_group("estimate"))
+        if args.tracking:
+            if "tracking" in out:
+                del out["tracking"]
+            tracking.to_h5(out)
+        est.to_h5(out)
+        out.attrs["estimate_summary_json"] = json.dumps(summary)
+    if args.json:
+        print(dumps(summary))
+    else:
+        print(f"wrote {output}: /estimate/{est.formulation}, {len(est.t)} epochs, "
+              f"{est.iterations} iterations ({'converged' if est.converged else 'NOT converged'}), "
+              f"{summary['residuals']['accepted']} of {summary['residuals']['offered']} measurements accepted")
+        if "bet" in summary:
+            b = summary["bet"]
+            print(f"BET vs truth: pos {b['pos_rms_m']:.2f} m, vel {b['vel_rms_mps']:.4f} m/s, "
+                  f"att {b['att_rms_deg']:.5f} deg rms; within 3σ {b['within_3sigma_fraction']:.3f}")
+    return 0
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("estimate", help="strapdown data + tracking → BET (filter and smoother)")
+    p.add_argument("file", type=Path, help="HDF5 file with /strapdown (or /imu/N), /initial_state, "
+                   "/tracking and the root attribute epoch_utc")
+    p.add_argument("--tracking", type=Path, help="HDF5 file with /tracking (default: FILE)")
+    p.add_argument("-o", "--output", type=Path, default=None,
+                   help="output HDF5 file: FILE's groups plus /estimate/<formulation> (default FILE.bet.h5)")
+    p.add_argument("--formulation", choices=["hybrid", "classical", "classical_no_misalignment"],
+                   help="default hybrid")
+    p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
+    p.set_defaults(func=handle)
