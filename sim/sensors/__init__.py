@@ -21,7 +21,7 @@ from estimator.h5store import write_array
 from estimator.records import AcipData, PlatformData, Tracking
 from sim.schema import StrictModel
 from sim.sensors.acip import AcipSettings
-from sim.sensors.platform_imu import PlatformImuSettings
+from sim.sensors.platform_imu_settings import PlatformImuSettings
 from sim.sensors.tracking import TrackingSettings
 
 

@@ -76,190 +76,21 @@ Choices where the paper is silent (DESIGN.md "map, not cage"):
   received: nothing to use). A failed unit keeps transmitting (``valid`` stays True):
   spotting it is the preprocessor's unit-to-unit comparison.
 * The quaternion sign is kept continuous from sample to sample.
+
+The section's schema (the numbers above, Table 1 defaults) is
+sim.sensors.platform_imu_settings; the compiled 120 Hz loops are sim.sensors.platform_kernels.
 """
 
 from __future__ import annotations
 
-import math
-from typing import Annotated, Literal
-
 import numpy as np
-from numba import njit
-from pydantic import ConfigDict, Field, field_validator, model_validator
 from scipy.spatial.transform import Rotation
 
 from estimator.errors import InputError
 from estimator.records import PlatformData, check_time_series
-from sim.schema import LeverArm, StrictModel
-
-G0 = 9.80665
-"""Standard gravity, m/s², for µg and per-g units."""
-ARCSEC = np.pi / 180.0 / 3600.0
-DEG_H = np.pi / 180.0 / 3600.0
-SECTION = "sensors.platform_imu"
-
-# The constant error terms: YAML name → (SI factor, units written with the drawn value).
-# Drawn per unit and per axis in this order (changing one σ never changes another draw).
-# A new constant term: one line here, its σ field and ``fixed`` field, its use below.
-TERMS: dict[str, tuple[float, str]] = {
-    "accel_bias_ug": (1e-6 * G0, "ug"),                        # → m/s²
-    "accel_scale_factor_ppm": (1e-6, "ppm"),                   # → 1
-    "gyro_bias_deg_h": (DEG_H, "deg/h"),                       # → rad/s
-    "gyro_g_sensitive_deg_h_g": (DEG_H / G0, "deg/h/g"),       # → (rad/s)/(m/s²)
-    "gyro_g2_sensitive_deg_h_g2": (DEG_H / G0 ** 2, "deg/h/g^2"),  # → (rad/s)/(m/s²)²
-    "misalignment_arcsec": (ARCSEC, "arcsec"),                 # → rad
-}
-ERRORS_OFF = {name: 0.0 for name in (*TERMS, "accel_noise_ug", "velocity_quantum_cm_s",
-                                      "gyro_random_drift_deg_rt_h", "resolver_quantum_arcsec",
-                                      "resolver_noise_arcsec", "time_tag_jitter_ms")}
-"""``model_copy(update=ERRORS_OFF)``: every sensor error zero — the Table 1 terms, noise,
-quantization and the unknown time-tag jitter. The geometry, the lever arm and the known
-velocity latency stay (the processor is told them)."""
-TABLE1_CALIBRATED = {"accel_bias_ug": 10.0, "gyro_bias_deg_h": 0.022}
-TABLE1_UNCALIBRATED = {"accel_bias_ug": 50.0, "gyro_bias_deg_h": 0.035}
-TermName = Literal[tuple(TERMS)]
-
-Vec3 = tuple[float, float, float]
-PerUnit = Vec3 | list[Vec3]
-LatencyMs = Annotated[float, Field(ge=0.0, le=1000.0)]
-JitterMs = Annotated[float, Field(ge=0.0, le=10.0)]
-LEVER_ARM_M = (16.0, 0.0, -1.0)
-"""Default platform position, body axes from the CG: the Shuttle's navigation base is in the
-forward avionics bay, ~16–17 m ahead of the entry CG and ~1 m above it (body z is down)."""
-
-
-class _Section(StrictModel):
-    """A scenario section whose numbers must be finite."""
-
-    model_config = ConfigDict(**StrictModel.model_config)          # allow_inf_nan=False (StrictModel)
-
-
-class FixedErrors(_Section):
-    """Exact values replacing the 1σ draws: ``[x, y, z]`` for every unit or one per unit."""
-
-    accel_bias_ug: PerUnit | None = None
-    accel_scale_factor_ppm: PerUnit | None = None
-    gyro_bias_deg_h: PerUnit | None = None
-    gyro_g_sensitive_deg_h_g: PerUnit | None = None
-    gyro_g2_sensitive_deg_h_g2: PerUnit | None = None
-    misalignment_arcsec: PerUnit | None = None
-
-    @field_validator("*", mode="before")
-    @classmethod
-    def _shape(cls, value):
-        if value is not None:
-            try:
-                arr = np.asarray(value, dtype=float)
-            except (TypeError, ValueError):
-                arr = None
-            if arr is None or arr.ndim not in (1, 2) or arr.shape[-1] != 3 or not np.isfinite(arr).all():
-                raise ValueError("expected finite [x, y, z] (every unit) or a list of [x, y, z] (one per unit)")
-        return value
-
-
-class Gap(_Section):
-    """A data gap: no sample received in [start_s, start_s + length_s) (inside the flight)."""
-
-    start_s: float
-    length_s: float = Field(gt=0.0)
-    units: list[int] | None = Field(None, description="affected units (default: all, a downlist gap)")
-
-
-class Failure(_Section):
-    """A failed unit: one error term changes from ``time_s`` on.
-
-    step: the term is offset by ``value``; ramp: by ``value · (t − time_s) / ramp_s``
-    (``value`` reached after ``ramp_s``, growing on at the same slope). ``value`` is in the
-    term's unit (a misalignment step is an attitude jump of the platform). Terms are
-    sampled on the truth grid (the first sample after ``time_s`` takes the step), so the
-    trapezoid integral sees a step as a ramp over the next truth interval (causal, dt/2 late).
-    """
-
-    unit: int = Field(ge=1)
-    term: TermName
-    time_s: float
-    kind: Literal["step", "ramp"] = "step"
-    value: Vec3
-    ramp_s: float = Field(60.0, gt=0.0)
-
-
-class PlatformImuSettings(_Section):
-    """The ``sensors.platform_imu`` section (Table 1 defaults, 1σ per axis per unit)."""
-
-    units: int = Field(3, ge=1, le=9, description="number of platforms (the Shuttle has 3)")
-    downlist_rate_hz: float = Field(1.0, gt=0.0)
-    calibration: Literal["calibrated", "uncalibrated"] = "calibrated"
-    refsmmat_euler_zyx_deg: Vec3 | None = Field(
-        None, description="nominal platform P relative to M50, intrinsic Z-Y-X angles "
-                          "(C_M50_P = Rz·Ry·Rx); unset: entry-aligned from the first truth sample")
-    navbase_pitch_deg: float = Field(10.6, ge=-90.0, le=90.0, description="IMU case nose-up on the nav base")
-    lever_arm_m: LeverArm | list[LeverArm] = Field(
-        LEVER_ARM_M, description="platform (accelerometer) position in body axes from the CG, m: one "
-                                 "[x, y, z] for every unit or one per unit; default the forward "
-                                 "navigation base, 16 m ahead of and 1 m above the entry CG")
-    # time tags
-    velocity_latency_ms: LatencyMs | list[LatencyMs] = Field(
-        20.0, description="the velocity sample tagged t was taken at t − latency (known: written "
-                          "as velocity_latency_s on /imu/N); one value or one per unit")
-    time_tag_jitter_ms: JitterMs | list[JitterMs] = Field(
-        0.1, description="1σ of the white error of the true sampling instant of a unit's two "
-                         "samples relative to their tag (unknown to the processor); one value or one per unit")
-    # accelerometers
-    accel_bias_ug: float | None = Field(None, ge=0.0, description="unset: Table 1 for the calibration")
-    accel_scale_factor_ppm: float = Field(100.0, ge=0.0)
-    accel_noise_ug: float = Field(5.0, ge=0.0, description="1σ of the 1-s average acceleration")
-    velocity_quantum_cm_s: float = Field(1.0, ge=0.0, description="0: no quantization")
-    # gyros / platform
-    gyro_bias_deg_h: float | None = Field(None, ge=0.0, description="unset: Table 1 for the calibration")
-    gyro_g_sensitive_deg_h_g: float = Field(0.025, ge=0.0)
-    gyro_g2_sensitive_deg_h_g2: float = Field(0.025, ge=0.0)
-    gyro_random_drift_deg_rt_h: float = Field(0.0, ge=0.0, description="angle random walk")
-    misalignment_arcsec: float = Field(36.0, ge=0.0, description="initial misalignment ε0 per axis")
-    # resolvers
-    resolver_quantum_arcsec: float = Field(20.0, ge=0.0, description="0: no quantization")
-    resolver_noise_arcsec: float = Field(12.0, ge=0.0)
-    fixed: FixedErrors = FixedErrors()
-    # data problems
-    gaps: list[Gap] = []
-    drop_fraction: float = Field(0.0, ge=0.0, lt=1.0, description="random drops, per unit")
-    drop_times_s: list[float] = Field([], description="samples lost (nearest downlist time, all units)")
-    failures: list[Failure] = []
-
-    @model_validator(mode="after")
-    def _unit_numbers(self):
-        for i, f in enumerate(self.failures):
-            if f.unit > self.units:
-                raise ValueError(f"failures[{i}].unit: {f.unit} but there are {self.units} units")
-        for i, g in enumerate(self.gaps):
-            for u in g.units or []:
-                if not 1 <= u <= self.units:
-                    raise ValueError(f"gaps[{i}].units: no unit {u} (1..{self.units})")
-        for name in TERMS:
-            value = getattr(self.fixed, name)
-            if isinstance(value, list) and len(value) != self.units:
-                raise ValueError(f"fixed.{name}: {len(value)} vectors for {self.units} units")
-        for name in ("lever_arm_m", "velocity_latency_ms", "time_tag_jitter_ms"):
-            value = getattr(self, name)
-            if isinstance(value, list) and len(value) != self.units:
-                raise ValueError(f"{name}: {len(value)} values for {self.units} units")
-        return self
-
-    def per_unit(self, name: str, unit: int) -> np.ndarray:
-        """Unit ``unit``'s value of a one-for-all-or-one-per-unit field (YAML units)."""
-        value = getattr(self, name)
-        return np.asarray(value[unit - 1] if isinstance(value, list) else value, float)
-
-    def lever_arm(self, unit: int) -> np.ndarray:
-        """Unit ``unit``'s lever arm r (body axes from the CG), m."""
-        return self.per_unit("lever_arm_m", unit)
-
-    def sigma(self, term: str) -> float:
-        """1σ of a constant term in its YAML unit (Table 1 bias columns when unset)."""
-        value = getattr(self, term)
-        if value is None:
-            table = TABLE1_CALIBRATED if self.calibration == "calibrated" else TABLE1_UNCALIBRATED
-            value = table[term]
-        return float(value)
+from sim.sensors.platform_imu_settings import (  # noqa: F401  (ERRORS_OFF, LEVER_ARM_M re-exported)
+    ARCSEC, ERRORS_OFF, G0, LEVER_ARM_M, SECTION, TERMS, Failure, PlatformImuSettings)
+from sim.sensors.platform_kernels import body_to_m50, drift_pass, einsum_order, final_pass, lever_platform
 
 
 # --- gimbals ----------------------------------------------------------------------
@@ -346,218 +177,6 @@ def _downlist_times(t: np.ndarray, rate: float) -> np.ndarray:
     return np.arange(k0, k1 + 1.0) / rate
 
 
-# --- compiled kernels ----------------------------------------------------------------
-#
-# The 120 Hz grid work (the two drift passes, the accelerometers, the accumulator and the
-# ideal velocity) in compiled loops that repeat scipy's ``Rotation`` arithmetic operation
-# for operation (from_rotvec, compose + renormalize, inv, as_matrix, apply) and scipy's
-# ``cumulative_trapezoid`` (Δt·(y₁ + y₀)/2, summed in order), so the results are the same
-# bits as the Rotation-object formulation this replaces. Per-sample inputs are ``(N, k)``
-# or ``(1, k)`` (one row for every sample). The only machine-dependent detail, the order
-# in which numpy's einsum sums a 3-term dot product (``Rotation.apply`` uses einsum), is
-# measured against numpy for the arrays at hand (:func:`_einsum_order`).
-
-@njit(cache=True, inline="always")
-def _dot3(m0, m1, m2, a0, a1, a2, order):
-    p0, p1, p2 = m0 * a0, m1 * a1, m2 * a2
-    if order == 0:
-        return (p0 + p2) + p1
-    if order == 1:
-        return (p0 + p1) + p2
-    return p0 + (p1 + p2)
-
-
-@njit(cache=True, inline="always")
-def _matrix(x, y, z, w):
-    """The rows of ``Rotation.from_quat([x, y, z, w], normalize=False).as_matrix()``."""
-    x2 = x * x
-    y2 = y * y
-    z2 = z * z
-    w2 = w * w
-    xy = x * y
-    zw = z * w
-    xz = x * z
-    yw = y * w
-    yz = y * z
-    xw = x * w
-    return (x2 - y2 - z2 + w2, 2 * (xy - zw), 2 * (xz + yw),
-            2 * (xy + zw), - x2 + y2 - z2 + w2, 2 * (yz - xw),
-            2 * (xz - yw), 2 * (yz + xw), - x2 - y2 + z2 + w2)
-
-
-@njit(cache=True, inline="always")
-def _apply(m, a0, a1, a2, order):
-    return (_dot3(m[0], m[1], m[2], a0, a1, a2, order), _dot3(m[3], m[4], m[5], a0, a1, a2, order),
-            _dot3(m[6], m[7], m[8], a0, a1, a2, order))
-
-
-@njit(cache=True, inline="always")
-def _rotate(x, y, z, w, a0, a1, a2, order):
-    """``Rotation.from_quat([x, y, z, w], normalize=False).apply(a)`` (as_matrix, then einsum)."""
-    return _apply(_matrix(x, y, z, w), a0, a1, a2, order)
-
-
-@njit(cache=True, inline="always")
-def _platform_quat(qs, theta, i):
-    """C_P_P' at sample i: ``Rotation(qs) * Rotation.from_rotvec(theta)`` (renormalized)."""
-    r = i if qs.shape[0] > 1 else 0
-    p0, p1, p2, p3 = qs[r, 0], qs[r, 1], qs[r, 2], qs[r, 3]
-    r = i if theta.shape[0] > 1 else 0
-    v0, v1, v2 = theta[r, 0], theta[r, 1], theta[r, 2]
-    angle = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-    if angle <= 1e-3:
-        angle2 = angle * angle
-        scale = 0.5 - angle2 / 48 + angle2 * angle2 / 3840
-    else:
-        scale = math.sin(angle / 2) / angle
-    q0, q1, q2, q3 = scale * v0, scale * v1, scale * v2, math.cos(angle / 2)
-    c0 = p1 * q2 - p2 * q1
-    c1 = p2 * q0 - p0 * q2
-    c2 = p0 * q1 - p1 * q0
-    r0 = p3 * q0 + q3 * p0 + c0
-    r1 = p3 * q1 + q3 * p1 + c1
-    r2 = p3 * q2 + q3 * p2 + c2
-    r3 = p3 * q3 - p0 * q0 - p1 * q1 - p2 * q2
-    norm = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2 + r3 * r3)
-    return r0 / norm, r1 / norm, r2 / norm, r3 / norm
-
-
-@njit(cache=True)
-def _body_to_m50(q_wxyz, f_b, order):
-    """``C = Rotation.from_quat(q, scalar_first=True)``: its quaternions (scalar last) and
-    ``C.apply(f_b)``. ``ok`` False on a zero-norm quaternion."""
-    n = q_wxyz.shape[0]
-    q = np.empty((n, 4))
-    f = np.empty((n, 3))
-    ok = True
-    for i in range(n):
-        x, y, z, w = q_wxyz[i, 1], q_wxyz[i, 2], q_wxyz[i, 3], q_wxyz[i, 0]
-        norm = math.sqrt(x * x + y * y + z * z + w * w)
-        if norm == 0.0:
-            ok = False
-        x /= norm
-        y /= norm
-        z /= norm
-        w /= norm
-        q[i, 0], q[i, 1], q[i, 2], q[i, 3] = x, y, z, w
-        f[i, 0], f[i, 1], f[i, 2] = _rotate(x, y, z, w, f_b[i, 0], f_b[i, 1], f_b[i, 2], order)
-    return q, f, ok
-
-
-@njit(cache=True)
-def _lever_P(q_m50_b, w, r, M):
-    """D_P = M·C_M50_b·(ω×r) per sample (``q_m50_b`` unit, scalar last; M = C_P_M50)."""
-    n = q_m50_b.shape[0]
-    out = np.empty((n, 3))
-    for i in range(n):
-        a0 = w[i, 1] * r[2] - w[i, 2] * r[1]
-        a1 = w[i, 2] * r[0] - w[i, 0] * r[2]
-        a2 = w[i, 0] * r[1] - w[i, 1] * r[0]
-        b0, b1, b2 = _rotate(q_m50_b[i, 0], q_m50_b[i, 1], q_m50_b[i, 2], q_m50_b[i, 3], a0, a1, a2, 1)
-        for k in range(3):
-            out[i, k] = M[k, 0] * b0 + M[k, 1] * b1 + M[k, 2] * b2
-    return out
-
-
-@njit(cache=True)
-def _drift_pass(qs, theta, f_P, gb, g1, g2, arw, t, order):
-    """One fixed-point pass: f_P' from θ, d = b_g + k1∘f_P' + k2∘f_P'∘f_P', θ' = ∫d + ARW."""
-    n = f_P.shape[0]
-    out = np.empty((n, 3))
-    d_prev = np.empty(3)
-    S = np.zeros(3)
-    for i in range(n):
-        x, y, z, w = _platform_quat(qs, theta, i)
-        f = _rotate(-x, -y, -z, w, f_P[i, 0], f_P[i, 1], f_P[i, 2], order)
-        rb = i if gb.shape[0] > 1 else 0
-        r1 = i if g1.shape[0] > 1 else 0
-        r2 = i if g2.shape[0] > 1 else 0
-        ra = i if arw.shape[0] > 1 else 0
-        for k in range(3):
-            d = gb[rb, k] + g1[r1, k] * f[k] + g2[r2, k] * f[k] * f[k]
-            if i == 0:
-                out[i, k] = 0.0 + arw[ra, k]
-            else:
-                term = (t[i] - t[i - 1]) * (d + d_prev[k]) / 2.0
-                S[k] = term if i == 1 else S[k] + term
-                out[i, k] = S[k] + arw[ra, k]
-            d_prev[k] = d
-    return out
-
-
-@njit(cache=True)
-def _final_pass(qs, theta, f_P, D_P, sf, ba, t, idx, order):
-    """At the samples ``idx`` (sorted): C_P_P' (scalar last), ∫f̃_P' dt, ∫f_P' dt, f̃_P', f_P'.
-
-    ``D_P`` (N, 3): the lever-arm velocity C_P_M50·C_M50_b·(ω×r) on the grid, or (0, 3)
-    for none. Its step increment is the exact ∫(ω̇×r + ω×(ω×r)) dt of that step (the
-    module docstring), taken into P' axes at the step's end and scaled by (1 + s)."""
-    n, m = f_P.shape[0], idx.shape[0]
-    lever = D_P.shape[0] > 0
-    q_out = np.empty((m, 4))
-    V = np.empty((m, 3))
-    V_true = np.empty((m, 3))
-    F = np.empty((m, 3))
-    F_true = np.empty((m, 3))
-    fm_prev = np.empty(3)
-    f_prev = np.empty(3)
-    S = np.zeros(3)
-    S_true = np.zeros(3)
-    j = 0
-    for i in range(n):
-        if j >= m:
-            break
-        x, y, z, w = _platform_quat(qs, theta, i)
-        M = _matrix(-x, -y, -z, w)
-        f = _apply(M, f_P[i, 0], f_P[i, 1], f_P[i, 2], order)
-        if lever and i > 0:
-            dL = _apply(M, D_P[i, 0] - D_P[i - 1, 0], D_P[i, 1] - D_P[i - 1, 1], D_P[i, 2] - D_P[i - 1, 2], order)
-        else:
-            dL = (0.0, 0.0, 0.0)
-        rs = i if sf.shape[0] > 1 else 0
-        rb = i if ba.shape[0] > 1 else 0
-        for k in range(3):
-            fm = (1.0 + sf[rs, k]) * f[k] + ba[rb, k]
-            if i > 0:
-                dt = t[i] - t[i - 1]
-                term = dt * (fm + fm_prev[k]) / 2.0
-                term_true = dt * (f[k] + f_prev[k]) / 2.0
-                if lever:
-                    term = term + (1.0 + sf[rs, k]) * dL[k]
-                    term_true = term_true + dL[k]
-                S[k] = term if i == 1 else S[k] + term
-                S_true[k] = term_true if i == 1 else S_true[k] + term_true
-            fm_prev[k] = fm
-            f_prev[k] = f[k]
-        while j < m and idx[j] == i:
-            q_out[j, 0], q_out[j, 1], q_out[j, 2], q_out[j, 3] = x, y, z, w
-            for k in range(3):
-                V[j, k] = S[k]
-                V_true[j, k] = S_true[k]
-                F[j, k] = fm_prev[k]
-                F_true[j, k] = f_prev[k]
-            j += 1
-    return q_out, V, V_true, F, F_true
-
-
-def _einsum_order(vectors: np.ndarray) -> int:
-    """The order in which ``Rotation(q).apply(vectors)`` (numpy's einsum ``'ijk,ik->ij'``)
-    sums its 3-term dot products for an array laid out like ``vectors`` (einsum picks its
-    inner loop by the strides): 0: (p0+p2)+p1, 1: (p0+p1)+p2, 2: p0+(p1+p2). Measured on
-    the first rows of ``vectors`` with random rotations; 1 if none matches (then results
-    agree with the Rotation formulation to ~1 ulp instead of bit for bit)."""
-    rows = vectors[:256]
-    rng = np.random.default_rng(0)
-    q = rng.standard_normal((len(rows), 4))
-    q /= np.linalg.norm(q, axis=1)[:, None]
-    ref = np.einsum("ijk,ik->ij", Rotation.from_quat(q, scalar_first=True).as_matrix(), rows)
-    dense = np.ascontiguousarray(rows)
-    for order in (0, 1, 2):
-        if np.array_equal(_body_to_m50(q, dense, order)[1], ref):
-            return order
-    return 1
-
-
 class _Grid:
     """What every unit shares: the truth samples, C_M50_b on them (quaternions, scalar
     last), f in nominal platform axes, ω, and the downlist tags."""
@@ -566,13 +185,13 @@ class _Grid:
         self.t = np.asarray(truth.t, float)
         self.q_wxyz = np.ascontiguousarray(truth.q_m50_body, float)
         f_b = np.asarray(truth.f_body, float)
-        self.q_m50_b, f_m50, ok = _body_to_m50(self.q_wxyz, np.ascontiguousarray(f_b), _einsum_order(f_b))
+        self.q_m50_b, f_m50, ok = body_to_m50(self.q_wxyz, np.ascontiguousarray(f_b), einsum_order(f_b))
         if not ok:
             raise ValueError("Found zero norm quaternions in `quat`.")
         self.w = np.ascontiguousarray(truth.w_body, float)
         self.C_P_m50 = C_P_m50
         f_P = C_P_m50.apply(f_m50)
-        self.order = _einsum_order(f_P)           # the passes repeat apply() on f_P's layout
+        self.order = einsum_order(f_P)           # the passes repeat apply() on f_P's layout
         self.f_P = np.ascontiguousarray(f_P)
         self.tags = _Instants(self.t, _downlist_times(self.t, settings.downlist_rate_hz), 1e-6).t
         self._lever: dict[tuple, np.ndarray] = {}
@@ -589,7 +208,7 @@ class _Grid:
         """D_P = C_P_M50·C_M50_b·(ω×r) on the truth samples (cached per lever arm)."""
         key = tuple(r)
         if key not in self._lever:
-            self._lever[key] = _lever_P(self.q_m50_b, self.w, np.asarray(r, float),
+            self._lever[key] = lever_platform(self.q_m50_b, self.w, np.asarray(r, float),
                                         np.ascontiguousarray(self.C_P_m50.as_matrix()))
         return self._lever[key]
 
@@ -745,7 +364,7 @@ def _simulate_unit(settings: PlatformImuSettings, grid: _Grid, unit: int,
         arw[1:] = np.cumsum(inc, axis=0)
     theta = np.zeros((1, 3))
     for _ in range(2):                                   # d depends (weakly) on f_P'
-        theta = _drift_pass(q_static, theta, f_P, term["gyro_bias_deg_h"],
+        theta = drift_pass(q_static, theta, f_P, term["gyro_bias_deg_h"],
                             term["gyro_g_sensitive_deg_h_g"], term["gyro_g2_sensitive_deg_h_g2"],
                             arw, tg, order)
 
@@ -756,7 +375,7 @@ def _simulate_unit(settings: PlatformImuSettings, grid: _Grid, unit: int,
     rows_v, rows_a = at_v.rows(), at_a.rows()
     rows = np.concatenate([rows_v, rows_a])
     sort = np.argsort(rows, kind="stable")
-    out = _final_pass(q_static, theta, f_P, D_P, term["accel_scale_factor_ppm"], term["accel_bias_ug"],
+    out = final_pass(q_static, theta, f_P, D_P, term["accel_scale_factor_ppm"], term["accel_bias_ug"],
                       tg, np.ascontiguousarray(rows[sort], np.int64), order)
     unsort = np.empty_like(sort)
     unsort[sort] = np.arange(len(sort))
