@@ -73,7 +73,7 @@ def sweep_figure(sw: dict, epoch_utc: str | None = None):
             ("att_rms_deg", "tracked_att_rms_deg", "BET attitude rms, deg"))
     markers = "osD^v<>"
     for ax, (whole, tracked, label) in zip(axes, rows):
-        positive = []
+        drawn = []
         for i, f in enumerate(forms):
             colour = FORMULATION_COLOURS.get(f, PAIR_COLOURS[i % len(PAIR_COLOURS)])
             # earlier formulations drawn wider and hollow, so identical curves stay visible
@@ -81,11 +81,11 @@ def sweep_figure(sw: dict, epoch_utc: str | None = None):
             for k, ls, what in ((whole, "-", "whole entry"), (tracked, "--", "tracked arc")):
                 y = np.array([np.nan if (p.get(f) or {}).get(k) is None else float(p[f][k])
                               for p in sw["points"]], float)
-                positive += list(y[np.isfinite(y) & (y > 0)])
+                drawn += list(y[np.isfinite(y) & (y > 0)])
                 ax.plot(xs, positive(y), ls=ls, marker=markers[i % len(markers)], color=colour,
                         ms=size, lw=width, alpha=0.85, mfc="none" if i < len(forms) - 1 else colour,
                         mew=1.5, label=f"{f}, {what}", gid=f"sweep:{f}:{k}")
-        if positive:
+        if drawn:
             ax.set_yscale("log")
         ax.set_ylabel(label)
         ax.grid(True, which="major", alpha=0.35)
