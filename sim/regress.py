@@ -287,8 +287,9 @@ def load_reference(name: str) -> dict:
         raise InputError(f"{path}: not valid JSON (line {exc.lineno})") from None
 
 
-def side_by_side(name: str, bad) -> str:
-    lines = [f"{name}: {len(bad)} number(s) changed beyond tolerance",
+def side_by_side(name: str, bad, compared: int | None = None) -> str:
+    of = f" of {compared} compared" if compared is not None else ""
+    lines = [f"{name}: {len(bad)} number(s){of} changed beyond tolerance",
              f"  {'metric':<52}{'reference':>16}{'now':>16}{'rtol':>8}"]
     for key, a, b, tol in bad:
         fa = "missing" if a is None else f"{a:.6g}"
@@ -297,9 +298,12 @@ def side_by_side(name: str, bad) -> str:
     return "\n".join(lines)
 
 
-def regress(names: list[str] | None = None, update: bool = False, ctx: Context | None = None) -> dict:
+def regress(names: list[str] | None = None, update: bool = False, ctx: Context | None = None,
+            compared: dict | None = None) -> dict:
     """Run the cases; compare with (or, with ``update``, rewrite) the references.
-    Returns ``{name: list of changes}`` (empty lists: unchanged)."""
+    Returns ``{name: list of changes}`` (empty lists: unchanged); ``compared``, when given,
+    is filled with ``{name: how many numbers were compared}`` (the reference's and the
+    run's metrics together)."""
     names = names or list(CASES)
     unknown = [n for n in names if n not in CASES]
     if unknown:
@@ -312,5 +316,8 @@ def regress(names: list[str] | None = None, update: bool = False, ctx: Context |
             write_reference(name, metrics)
             out[name] = []
         else:
-            out[name] = compare(name, metrics, load_reference(name))
+            reference = load_reference(name)
+            out[name] = compare(name, metrics, reference)
+            if compared is not None:
+                compared[name] = len(set(reference["metrics"]) | set(metrics))
     return out

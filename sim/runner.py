@@ -141,13 +141,13 @@ def _estimate_lines(summary: dict) -> list[str]:
         return ["estimate: not run (no tracking)", ""]
     lines = [f"estimate ({summary['formulation']}, {summary['iterations']} iterations"
              f"{'' if summary['converged'] else ', NOT converged'}) vs truth (3-axis)",
-             f"{'':<26}{'pos rms m':>11}{'vel rms m/s':>13}{'att rms deg':>13}{'within 3σ':>11}"]
+             f"{'':<26}{'pos rms m':>11}{'vel rms m/s':>13}{'att rms arcsec':>16}{'within 3σ':>11}"]
     for name in ("bet", "filter"):
         s = summary[name]
         for arc, prefix in (("whole entry", ""), ("tracked arc", "tracked_")):
             lines.append(f"  {name + ' ' + arc:<24}{s[prefix + 'pos_rms_m'] or float('nan'):>11.2f}"
                          f"{s[prefix + 'vel_rms_mps'] or float('nan'):>13.4f}"
-                         f"{s[prefix + 'att_rms_deg'] or float('nan'):>13.5f}"
+                         f"{s[prefix + 'att_rms_arcsec'] or float('nan'):>16.2f}"
                          + (f"{s['within_3sigma_fraction']:>11.3f}" if not prefix else ""))
     r = summary["residuals"]
     lines.append(f"  tracking: {r['accepted']} of {r['offered']} accepted; rejected {r['rejected'] or 'none'}")

@@ -140,7 +140,15 @@ def score_history(history, t: np.ndarray, truth: Truth, tracked: tuple[float, fl
         out[f"tracked_sigma_{group}_rms_{unit}"] = float(np.sqrt(np.mean(sig[arc] ** 2))) if arc.any() else None
     out["within_3sigma_fraction"] = float(np.mean(list(inside.values())))
     out.update({f"within_3sigma_{g}": v for g, v in inside.items()})
+    out.update(arcsec_keys(out))
     return out
+
+
+def arcsec_keys(block: dict) -> dict:
+    """The attitude keys of a ``bet`` / ``filter`` block in arcseconds, the unit a person
+    reads for attitude errors: ``att_rms_arcsec`` … beside each ``…att…_deg`` (kept)."""
+    return {k.removesuffix("_deg") + "_arcsec": (None if v is None else v * 3600.0)
+            for k, v in block.items() if "att_" in k and k.endswith("_deg")}
 
 
 def score_estimate(estimate, truth: Truth) -> dict:

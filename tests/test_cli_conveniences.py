@@ -40,6 +40,25 @@ def _digest(path: Path) -> str:
 
 # ------------------------------------------------------------------ 1. hashed default output
 
+def test_default_names_do_not_double_the_kind():
+    """``misalignment_sweep`` swept → results/misalignment_sweep.h5 (not …_sweep_sweep.h5);
+    other scenarios keep their kind suffix; with --set the digest follows the name."""
+    import argparse
+    from sim.commands.common import default_output
+    sweep_path = ROOT / "scenarios" / "misalignment_sweep.yaml"
+    scenario = load_scenario(sweep_path)
+    args = argparse.Namespace(scenario=sweep_path, set=None, notes=[])
+    assert default_output(args, scenario, "_sweep") == Path("results/misalignment_sweep.h5")
+    assert default_output(args, scenario, "_mc") == Path("results/misalignment_sweep_mc.h5")
+    args = argparse.Namespace(scenario=sweep_path, set=["seed=3"], notes=[])
+    changed = load_scenario(sweep_path, ["seed=3"])
+    name = default_output(args, changed, "_sweep").name
+    assert re.fullmatch(r"misalignment_sweep-[0-9a-f]{8}\.h5", name), name
+    nominal = load_scenario(STS1_NOMINAL)
+    args = argparse.Namespace(scenario=Path(STS1_NOMINAL), set=None, notes=[])
+    assert default_output(args, nominal, "_sweep") == Path("results/sts1_nominal_sweep.h5")
+
+
 def test_set_without_o_does_not_overwrite_the_baseline(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     baseline = tmp_path / "results" / "sts1_nominal.h5"

@@ -16,6 +16,7 @@ import tempfile
 from html.parser import HTMLParser
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 MISALIGNMENT = "sensors.platform_imu.fixed.misalignment_arcsec"
@@ -112,6 +113,9 @@ def test_images_exist_and_decode(reports, kind):
         assert png.is_file(), png
         pixels = mpimg.imread(png)
         assert pixels.ndim == 3 and pixels.shape[0] > 200 and pixels.shape[1] > 200
+    # the image check is machinery for the browser test: in the page, hidden from the reader
+    html = index.read_text(encoding="utf-8")
+    assert '<pre id="image-check" hidden>' in html and "pre#image-check { display: none; }" in html
     # nothing but the report in the folder, no temporary leftovers beside it
     assert not [p for p in index.parent.parent.iterdir() if p.name.startswith(".")]
     assert {p.name for p in index.parent.iterdir()} == srcs | {"index.html"}
@@ -138,7 +142,7 @@ def test_run_key_numbers(files, reports):
     page = _page(reports["run"])
     keys = [f"strapdown.{k}" for k in ("rate_rms_dps", "rate_max_dps", "accel_rms_mg", "accel_max_mg")]
     for name in ("bet", "filter"):
-        for g in ("pos_rms_m", "vel_rms_mps", "att_rms_deg"):
+        for g in ("pos_rms_m", "vel_rms_mps", "att_rms_arcsec"):
             keys += [f"{name}.{g}", f"{name}.tracked_{g}", f"{name}.sigma_{g}"]
         keys.append(f"{name}.within_3sigma_fraction")
     _check_cells(page, summary, keys + ["iterations"])
@@ -155,7 +159,7 @@ def test_montecarlo_key_numbers(files, reports):
     page = _page(reports["mc"])
     keys = ["runs", "nees_in_band_fraction", "filter_nees_in_band_fraction"]
     keys += [f"sigma_ratio.{g}" for g in ("pos", "vel", "att")]
-    keys += [f"bet.{k}.{s}" for k in ("tracked_pos_rms_m", "pos_rms_m", "att_rms_deg") for s in ("mean", "p95")]
+    keys += [f"bet.{k}.{s}" for k in ("tracked_pos_rms_m", "pos_rms_m", "att_rms_arcsec") for s in ("mean", "p95")]
     _check_cells(page, stats, keys)
     assert page.cells["runs"][1] == "2"
     command = page.pre["command"]
@@ -167,7 +171,7 @@ def test_sweep_key_numbers(files, reports):
     sw = read_sweep(files["sweep"])
     page = _page(reports["sweep"])
     keys = [f"points.{i}.{f}.{k}" for i in range(2) for f in SWEEP_FORMS
-            for k in ("pos_rms_m", "tracked_pos_rms_m", "vel_rms_mps", "att_rms_deg", "tracked_att_rms_deg")]
+            for k in ("pos_rms_m", "tracked_pos_rms_m", "vel_rms_mps", "att_rms_arcsec", "tracked_att_rms_arcsec")]
     _check_cells(page, sw, keys)
     command = page.pre["command"]
     assert command.startswith("bet sweep ") and f"--param '{MISALIGNMENT}=" in command
@@ -175,12 +179,33 @@ def test_sweep_key_numbers(files, reports):
 
 def test_sweep_axis_values():
     from sim.report import sweep_axis
-    xs, label = sweep_axis(MISALIGNMENT, [[0, 0, 0], [3600, 3600, 3600]])
-    assert xs == [0.0, pytest.approx(3 ** 0.5)] and label.endswith(", deg")
+    xs, label = sweep_axis(MISALIGNMENT, [[0, 0, 0], [36, -36, 36], [3600, 3600, 3600]])
+    assert xs == [0.0, 0.01, 1.0] and label == "misalignment per axis, deg"   # as the README table
+    xs, label = sweep_axis(MISALIGNMENT, [[0, 0, 0], [3600, 0, 0], [3600, 3600, 3600]])
+    assert xs == [0.0, 1.0, pytest.approx(3 ** 0.5)] and label == "|misalignment| (vector magnitude), deg"
     xs, label = sweep_axis("sensors.tracking.outlier_fraction", [0.0, 0.01])
     assert xs == [0.0, 0.01]
     xs, _ = sweep_axis("sensors.tracking.outlier_mode", ["gaussian", "fixed"])
     assert xs == [None, None]
+
+
+def test_sweep_figure_x_axis_spans_the_points():
+    """A first point at 0 sits at the left edge (symlog x): no empty stretch before it."""
+    from sim.report import sweep_figure
+    values = [[0, 0, 0], [36, 36, 36], [360, 360, 360], [3600, 3600, 3600], [18000, 18000, 18000]]
+    block = {k: 1.0 + i for i, k in enumerate(("pos_rms_m", "tracked_pos_rms_m", "vel_rms_mps",
+                                                  "tracked_vel_rms_mps", "att_rms_arcsec",
+                                                  "tracked_att_rms_arcsec"))}
+    sw = {"param": MISALIGNMENT, "values": values, "formulations": ["hybrid"], "runs": 1,
+          "points": [{"value": v, "hybrid": block} for v in values]}
+    fig = sweep_figure(sw)
+    ax = fig.axes[-1]
+    transform = ax.xaxis.get_transform()
+    left, right = transform.transform(np.array(ax.get_xlim()))
+    first, last = transform.transform(np.array([0.0, 5.0]))
+    assert 0 < (first - left) / (right - left) < 0.06 and 0 < (right - last) / (right - left) < 0.06
+    assert ax.get_xlabel().startswith("misalignment per axis, deg")
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["0", "0.01", "0.1", "1", "5"]
 
 
 def test_failed_report_leaves_nothing(files, reports, tmp_path):
@@ -243,7 +268,7 @@ def test_pages_render_in_chromium(reports):
         for kind, proc in procs.items():
             dom, err = proc.communicate(timeout=60)
             assert proc.returncode == 0, f"{kind}: chromium exited {proc.returncode}: {err[-2000:]}"
-            m = re.search(r'<pre id="image-check">image-check: images=(\d+) broken=(\d+)</pre>', dom)
+            m = re.search(r'<pre id="image-check"[^>]*>image-check: images=(\d+) broken=(\d+)</pre>', dom)
             assert m, f"{kind}: the image check did not run (no result in the rendered DOM)"
             images, broken = int(m.group(1)), int(m.group(2))
             assert images == len(_page(reports[kind]).images) and images > 0, kind

@@ -25,8 +25,12 @@ def scenario_of(args):
 def default_output(args, scenario, suffix: str = "") -> Path:
     """``results/<scenario><suffix>.h5``; with ``--set`` overrides that change the scenario
     ``results/<scenario>-<digest><suffix>.h5`` (sim.scenario.output_stem), so a study never
-    overwrites the baseline's results. The hashed name is announced on stderr on success."""
+    overwrites the baseline's results. The hashed name is announced on stderr on success.
+    The suffix (the kind of file: ``_mc``, ``_sweep``) is not doubled: a scenario whose name
+    ends in it keeps its name (``misalignment_sweep`` swept → ``results/misalignment_sweep.h5``)."""
     from sim.scenario import output_stem
+    if suffix and scenario.name.endswith(suffix):
+        suffix = ""
     stem = output_stem(args.scenario, args.set or (), scenario)
     path = Path("results") / f"{stem}{suffix}.h5"
     if stem != scenario.name:

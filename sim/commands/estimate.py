@@ -62,7 +62,7 @@ def handle(args) -> int:
         if "bet" in summary:
             b = summary["bet"]
             print(f"BET vs truth: pos {b['pos_rms_m']:.2f} m, vel {b['vel_rms_mps']:.4f} m/s, "
-                  f"att {b['att_rms_deg']:.5f} deg rms; within 3σ {b['within_3sigma_fraction']:.3f}")
+                  f"att {b['att_rms_arcsec']:.2f} arcsec rms; within 3σ {b['within_3sigma_fraction']:.3f}")
     return 0
 
 

@@ -44,7 +44,7 @@ def register(subparsers) -> None:
     grp.add_argument("--workers", type=int, help="LocalCluster worker processes (default 2)")
     grp.add_argument("--scheduler", help="address of an existing dask scheduler, e.g. tcp://host:8786")
     p.add_argument("-o", "--output", type=Path, default=None,
-                   help="results HDF5 file (default results/<scenario>_mc.h5, -<digest> with --set)")
+                   help="results HDF5 file (default results/<scenario>_mc.h5, -<digest> with --set; no second _mc when the name ends in it)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--force", action="store_true", help="replace results of another scenario/seed/overrides")
     p.add_argument("--run", type=int, default=None, metavar="K",

@@ -6,8 +6,9 @@ from sim.commands.common import dumps
 
 
 def handle(args) -> int:
-    from sim.regress import CASES, regress, side_by_side
-    result = regress(args.names or None, update=args.update)
+    from sim.regress import regress, side_by_side
+    compared: dict = {}
+    result = regress(args.names or None, update=args.update, compared=compared)
     if args.update:
         for name in result:
             print(f"updated results/reference/{name}.json")
@@ -18,7 +19,11 @@ def handle(args) -> int:
                           for n, bad in result.items()}))
     else:
         for name, bad in result.items():
-            print(side_by_side(name, bad) if bad else f"{name}: unchanged ({len(CASES)} cases known)")
+            print(side_by_side(name, bad, compared[name]) if bad else
+                  f"{name}: unchanged ({compared[name]} numbers compared with results/reference/{name}.json)")
+        total = sum(compared.values())
+        print(f"bet regress: {len(result)} case(s), {total} numbers compared, "
+              f"{sum(len(b) for b in result.values())} changed beyond tolerance")
     return 1 if changed else 0
 
 

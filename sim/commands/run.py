@@ -20,7 +20,7 @@ def handle(args) -> int:
 
 
 def register(subparsers) -> None:
-    p = with_scenario(subparsers.add_parser("run", help="truth → sensors → preprocess → score, one results file"))
+    p = with_scenario(subparsers.add_parser("run", help="truth → sensors → preprocess → estimate → score, one results file"))
     p.add_argument("-o", "--output", type=Path, default=None,
                    help="results HDF5 file (default results/<scenario>.h5; with --set "
                    "results/<scenario>-<8 hex digits of the change>.h5)")

@@ -32,7 +32,7 @@ def handle(args) -> int:
         print(f"{'value':>24}" + "".join(f"{f + ' pos/att':>36}" for f in forms))
         for p in result["points"]:
             print(f"{json.dumps(p['value']):>24}" + "".join(
-                f"{p[f]['pos_rms_m']:>20.2f} m {p[f]['att_rms_deg']:>10.5f}°" for f in forms))
+                f"{p[f]['pos_rms_m']:>20.2f} m {p[f]['att_rms_arcsec']:>10.2f}″" for f in forms))
     return 0
 
 
@@ -43,7 +43,8 @@ def register(subparsers) -> None:
     grp = p.add_mutually_exclusive_group()
     grp.add_argument("--workers", type=int, help="LocalCluster worker processes (default 2)")
     grp.add_argument("--scheduler", help="address of an existing dask scheduler")
-    p.add_argument("-o", "--output", type=Path, default=None, help="default results/<scenario>_sweep.h5 (-<digest> with --set)")
+    p.add_argument("-o", "--output", type=Path, default=None,
+                   help="default results/<scenario>_sweep.h5 (-<digest> with --set; no second _sweep when the name ends in it: results/misalignment_sweep.h5)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--force", action="store_true", help="replace results of another sweep")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")

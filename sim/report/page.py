@@ -157,7 +157,7 @@ def _page(title: str, meta: list[tuple[str, str]], command: str, command_note: s
         *(f'<p class="note">{esc(n)}</p>' for n in notes),
         "<h2>Figures</h2>", f"<nav>{nav}</nav>" if figures else "<p>No figures.</p>",
         *(_figure_html(p) for p in figures),
-        '<pre id="image-check">image-check: pending</pre>',
+        '<pre id="image-check" hidden>image-check: pending</pre>',   # for the browser test, not the reader
         f"<script>\n{page_asset('image_check.js')}</script>", "</body></html>", ""])
 
 
@@ -235,7 +235,8 @@ def make_report(results: str | Path, outdir: str | Path | None = None) -> Path:
     the envelope and NEES figures and the ``statistics_json`` numbers; sweep: the BET rms
     against the swept value and a table of the points. The page shows the command that
     produced the file; its inline script writes ``images=N broken=M`` into
-    ``<pre id="image-check">`` after the page has loaded.
+    ``<pre id="image-check" hidden>`` after the page has loaded (machinery for the browser
+    test, never shown to the reader).
     """
     import shutil
 

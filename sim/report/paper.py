@@ -216,7 +216,7 @@ def paper_figures(results: str | Path, outdir: str | Path, gap_s: tuple[float, f
         warnings.warn(f"{names} not drawn: {why}", stacklevel=2)
     truth_s = Series("truth (JSBSim)", truth.t, truth.w_body, truth.f_body,
                      dict(color="k", lw=0.8, ls="--"))
-    imu_s = Series(f"IMU-derived ({options.smoothing})", strapdown.t, strapdown.w_body,
+    imu_s = Series(f"IMU-derived, {options.smoothing} smoothing", strapdown.t, strapdown.w_body,
                    strapdown.f_body, dict(color="tab:blue", lw=1.0))
     all6 = [("w", 0), ("w", 1), ("w", 2), ("f", 0), ("f", 1), ("f", 2)]
     out = [figure_channels(outdir / "fig3.png", "Fig. 3  Dynamic data over the entry",

@@ -105,7 +105,11 @@ def redundancy_figure(data: dict, epoch_utc: str | None = None):
                     label=f"imu {a} − imu {b}: rms {rms:.3g} {unit}"
                           + (f" ({'; '.join(mark)})" if mark else ""))
         ax.axhline(limit, color="k", ls="--", lw=0.9,
-                   label=f"selection threshold {limit:g} {unit} ({opts.redundancy_window_s:g} s mean)")
+                   label=f"selection threshold {limit:g} {unit}, on the {opts.redundancy_window_s:g} s mean")
+        ax.text(0.01, 0.97, f"bold: {opts.redundancy_window_s:g} s mean, what the threshold (dashed) "
+                f"applies to;\nfaint: per sample, not compared with the threshold", transform=ax.transAxes,
+                ha="left", va="top", fontsize=8, bbox=dict(boxstyle="round", fc="white", alpha=0.85),
+                gid=f"threshold_note:{name}")
         for u, t0 in excluded.items():
             ax.axvspan(t0, t[-1] if len(t) else t0, color="red", alpha=0.08, lw=0)
             ax.axvline(t0, color="red", lw=1.2)

@@ -17,32 +17,41 @@ UNIT_SUFFIXES = (("_arcsec", "arcsec"), ("_deg_s", "deg/s"), ("_dph", "deg/h"), 
 
 
 def sweep_axis(key: str, values: list) -> tuple[list[float | None], str]:
-    """The plotted x of each swept value and the axis label: a scalar as is, a vector by
-    its magnitude (in degrees when the key ends in ``_arcsec``); None where a value is not
-    numeric."""
+    """The plotted x of each swept value and the axis label. A scalar as is; a vector whose
+    components are equal in size (``[36, 36, 36]``: the same value on every axis) by that
+    per-axis value, any other vector by its magnitude; an ``_arcsec`` value in degrees (the
+    unit the study is read in). None where a value is not numeric."""
     leaf = key.rsplit(".", 1)[-1]
-    unit = next((u for suffix, u in UNIT_SUFFIXES if leaf.endswith(suffix)), None)
-    vector = any(isinstance(v, (list, tuple)) for v in values)
-    xs = []
+    suffix, unit = next(((s, u) for s, u in UNIT_SUFFIXES if leaf.endswith(s)), ("", None))
+    name = leaf.removesuffix(suffix) if suffix else leaf
+    scale = 1.0 / 3600.0 if suffix == "_arcsec" else 1.0
+    unit = "deg" if suffix == "_arcsec" else unit
+    xs, axis_values, vector = [], [], False
     for v in values:
         try:
             if isinstance(v, bool):
                 raise TypeError
             if isinstance(v, (list, tuple)):
-                x = float(np.linalg.norm(np.asarray(v, float)))
-                if leaf.endswith("_arcsec"):
-                    x /= 3600.0
+                vector = True
+                a = np.abs(np.asarray(v, float))
+                axis_values.append(float(a.flat[0]) * scale if a.size and np.all(a == a.flat[0]) else None)
+                x = float(np.linalg.norm(a))
             else:
+                axis_values.append(None)
                 x = float(v)
-            xs.append(x if np.isfinite(x) else None)
+            xs.append(x * scale if np.isfinite(x) else None)
         except (TypeError, ValueError):
             xs.append(None)
-    if vector:
-        unit = "deg" if leaf.endswith("_arcsec") else unit
-        label = f"|{leaf}| (vector magnitude)" + (f", {unit}" if unit else "")
+            axis_values.append(None)
+    per_axis = vector and all(x is not None for x in axis_values)
+    if per_axis:                             # every vector the same size on each axis
+        xs = axis_values
+        label = f"{name} per axis"
+    elif vector:
+        label = f"|{name}| (vector magnitude)"
     else:
-        label = leaf + (f", {unit}" if unit else "")
-    return xs, label
+        label = name
+    return xs, label + (f", {unit}" if unit else "")
 
 
 def _set_x_scale(ax, xs: list[float]) -> str:
@@ -59,6 +68,16 @@ def _set_x_scale(ax, xs: list[float]) -> str:
     return " (linear: no positive value)"
 
 
+def _fit_x(ax, xs: list[float], pad: float = 0.04) -> None:
+    """x limits from the first to the last point plus ``pad`` of the span in the axis's own
+    (log / symlog) coordinates: matplotlib's autoscale would reach far into the negative
+    side of a symlog axis, leaving the part left of a first point at 0 empty."""
+    transform = ax.xaxis.get_transform()
+    lo, hi = transform.transform(np.array([min(xs), max(xs)], float))
+    span = (hi - lo) or 1.0
+    ax.set_xlim(*transform.inverted().transform(np.array([lo - pad * span, hi + pad * span])))
+
+
 def sweep_figure(sw: dict, epoch_utc: str | None = None):
     """BET (smoothed) position, velocity and attitude rms (whole entry solid, tracked arc
     dashed) against the swept value for each formulation; log axes (symlog x with a zero)."""
@@ -70,7 +89,7 @@ def sweep_figure(sw: dict, epoch_utc: str | None = None):
     fig, axes = plt.subplots(3, 1, figsize=(10, 10), sharex=True)
     rows = (("pos_rms_m", "tracked_pos_rms_m", "BET position rms, m"),
             ("vel_rms_mps", "tracked_vel_rms_mps", "BET velocity rms, m/s"),
-            ("att_rms_deg", "tracked_att_rms_deg", "BET attitude rms, deg"))
+            ("att_rms_arcsec", "tracked_att_rms_arcsec", "BET attitude rms, arcsec"))
     markers = "osD^v<>"
     for ax, (whole, tracked, label) in zip(axes, rows):
         drawn = []
@@ -97,6 +116,7 @@ def sweep_figure(sw: dict, epoch_utc: str | None = None):
         note = " (categorical)"
     else:
         note = _set_x_scale(axes[-1], xs)
+        _fit_x(axes[-1], xs)
         if len(set(xs)) <= 8:  # few values: tick exactly at them
             from matplotlib.ticker import NullFormatter, NullLocator
             axes[-1].xaxis.set_minor_locator(NullLocator())

@@ -12,11 +12,11 @@ RUN_ROWS = (
     ("position max", "m", "pos_max_m", None),
     ("velocity rms", "m/s", "vel_rms_mps", "tracked_vel_rms_mps"),
     ("velocity max", "m/s", "vel_max_mps", None),
-    ("attitude rms", "deg", "att_rms_deg", "tracked_att_rms_deg"),
-    ("attitude max", "deg", "att_max_deg", None),
+    ("attitude rms", "arcsec", "att_rms_arcsec", "tracked_att_rms_arcsec"),
+    ("attitude max", "arcsec", "att_max_arcsec", None),
     ("formal σ position (rms of RSS 1σ)", "m", "sigma_pos_rms_m", "tracked_sigma_pos_rms_m"),
     ("formal σ velocity (rms of RSS 1σ)", "m/s", "sigma_vel_rms_mps", "tracked_sigma_vel_rms_mps"),
-    ("formal σ attitude (rms of RSS 1σ)", "deg", "sigma_att_rms_deg", "tracked_sigma_att_rms_deg"),
+    ("formal σ attitude (rms of RSS 1σ)", "arcsec", "sigma_att_rms_arcsec", "tracked_sigma_att_rms_arcsec"),
     ("within 3σ fraction (pos, vel, att)", "1", "within_3sigma_fraction", None),
     ("within 3σ, position", "1", "within_3sigma_pos", None),
     ("within 3σ, velocity", "1", "within_3sigma_vel", None),
@@ -79,7 +79,7 @@ def run_tables(summary: dict) -> str:
 
 MC_KEYS = (("tracked_pos_rms_m", "tracked-arc position rms", "m"), ("pos_rms_m", "position rms", "m"),
            ("tracked_vel_rms_mps", "tracked-arc velocity rms", "m/s"), ("vel_rms_mps", "velocity rms", "m/s"),
-           ("tracked_att_rms_deg", "tracked-arc attitude rms", "deg"), ("att_rms_deg", "attitude rms", "deg"),
+           ("tracked_att_rms_arcsec", "tracked-arc attitude rms", "arcsec"), ("att_rms_arcsec", "attitude rms", "arcsec"),
            ("within_3sigma_fraction", "within 3σ fraction", "1"))
 
 
@@ -113,7 +113,7 @@ def mc_tables(stats: dict) -> str:
 
 SWEEP_COLUMNS = (("pos_rms_m", "pos rms, m"), ("tracked_pos_rms_m", "tracked pos rms, m"),
                  ("vel_rms_mps", "vel rms, m/s"), ("tracked_vel_rms_mps", "tracked vel rms, m/s"),
-                 ("att_rms_deg", "att rms, deg"), ("tracked_att_rms_deg", "tracked att rms, deg"),
+                 ("att_rms_arcsec", "att rms, arcsec"), ("tracked_att_rms_arcsec", "tracked att rms, arcsec"),
                  ("within_3sigma_fraction", "within 3σ"))
 
 
