@@ -16,6 +16,14 @@ def with_scenario(parser):
     return parser
 
 
+def with_cluster(parser, scheduler_help: str = "address of an existing dask scheduler"):
+    """Add ``--workers K`` (a LocalCluster) or ``--scheduler ADDRESS`` (one of them) to ``parser``."""
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--workers", type=int, help="LocalCluster worker processes (default 2)")
+    group.add_argument("--scheduler", help=scheduler_help)
+    return parser
+
+
 def scenario_of(args):
     """The scenario of ``args.scenario`` with its ``--set`` overrides (sim.scenario.load_scenario)."""
     from sim.scenario import load_scenario

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from estimator.errors import InputError
-from sim.commands.common import checked_output, default_output, dumps, scenario_of, with_scenario
+from sim.commands.common import checked_output, default_output, dumps, scenario_of, with_cluster, with_scenario
 
 
 def handle(args) -> int:
@@ -40,11 +40,10 @@ def handle(args) -> int:
 def register(subparsers) -> None:
     p = with_scenario(subparsers.add_parser("montecarlo", help="N runs on dask; statistics; resumable"))
     p.add_argument("-n", type=int, default=100, help="number of runs (default 100)")
-    grp = p.add_mutually_exclusive_group()
-    grp.add_argument("--workers", type=int, help="LocalCluster worker processes (default 2)")
-    grp.add_argument("--scheduler", help="address of an existing dask scheduler, e.g. tcp://host:8786")
+    with_cluster(p, "address of an existing dask scheduler, e.g. tcp://host:8786")
     p.add_argument("-o", "--output", type=Path, default=None,
-                   help="results HDF5 file (default results/<scenario>_mc.h5, -<digest> with --set; no second _mc when the name ends in it)")
+                   help="results HDF5 file (default results/<scenario>_mc.h5, -<digest> with --set; "
+                        "no second _mc when the name ends in it)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--force", action="store_true", help="replace results of another scenario/seed/overrides")
     p.add_argument("--run", type=int, default=None, metavar="K",

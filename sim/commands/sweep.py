@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from estimator.errors import InputError
-from sim.commands.common import checked_output, default_output, dumps, scenario_of, with_scenario
+from sim.commands.common import checked_output, default_output, dumps, scenario_of, with_cluster, with_scenario
 
 
 def handle(args) -> int:
@@ -40,11 +40,10 @@ def register(subparsers) -> None:
     p = with_scenario(subparsers.add_parser("sweep", help="one field over values × the three formulations"))
     p.add_argument("--param", metavar="KEY=V1,V2,…", help="swept field and values (default: the scenario's sweep section)")
     p.add_argument("-n", type=int, default=None, help="runs per point (default 1: the scenario's own seed)")
-    grp = p.add_mutually_exclusive_group()
-    grp.add_argument("--workers", type=int, help="LocalCluster worker processes (default 2)")
-    grp.add_argument("--scheduler", help="address of an existing dask scheduler")
+    with_cluster(p)
     p.add_argument("-o", "--output", type=Path, default=None,
-                   help="default results/<scenario>_sweep.h5 (-<digest> with --set; no second _sweep when the name ends in it: results/misalignment_sweep.h5)")
+                   help="default results/<scenario>_sweep.h5 (-<digest> with --set; no second _sweep "
+                        "when the name ends in it: results/misalignment_sweep.h5)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--force", action="store_true", help="replace results of another sweep")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
