@@ -31,8 +31,9 @@ adds to the range-rate noise; the resolver errors as a white attitude error on t
 preprocessor's noise gain; optional angle random walk. The white terms are added to the
 reported covariance.
 
-Iteration: damped Gauss–Newton on the MAP cost (prior + measurement terms,
-:func:`map_cost`): each smoothed correction is applied with the largest step length that
+Iteration (:mod:`estimator.iteration`, generic; this module builds the hybrid's nominal,
+Φ, Q, H and R for it): damped Gauss–Newton on the MAP cost (prior + measurement terms,
+:func:`estimator.iteration.map_cost`): each smoothed correction is applied with the largest step length that
 does not increase the cost; an unconverged result is the last nominal plus its own
 correction (each correction carried once). ``history`` holds the cost per iteration.
 """
@@ -42,10 +43,9 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
-from typing import Callable, Literal
+from typing import Literal
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 from scipy.spatial.transform import Rotation
 
@@ -55,6 +55,7 @@ from estimator.estimate import Estimate, Residuals, StateHistory
 from estimator.frames import EarthFrames
 from estimator.gimbals import resolver_attitude_covariance
 from estimator.gravity import gravitation_m50
+from estimator.iteration import Problem, iterate
 from estimator.records import InitialState, StrapdownData, Tracking
 from estimator.strapdown import N_NAV, ErrorTerms, integrate, transition
 
@@ -390,7 +391,7 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     start = InitialPoint(r_prior.copy(), v_prior.copy(), R_prior, np.zeros((U, 15)), np.zeros(layout.n_stations))
     problem = Problem(start=start, nominal_at=nominal_at, linearize=linearize, residuals=residuals_at,
                       prior_offset=prior_offset, moved=moved)
-    out = iterate(problem, P0, Qs, sigma, row_epoch, options, layout)
+    out = iterate(problem, P0, Qs, sigma, row_epoch, options, [layout.position(i) for i in range(3)])
     residuals = Residuals(t=t_m[rows], station=stations, kind=kinds, value=z, sigma=sigma,
                           innovation=out.innovation, nis=out.nis, postfit=out.postfit, accepted=out.accepted,
                           reason=out.reason)
@@ -398,101 +399,6 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     return _result(options, layout, nominal, inputs, epoch_index, out.Xs, out.Ps, out.xs, out.Pss,
                    out.point.terms, out.point.bias, list(C_mps), strapdown, residuals, out.iterations,
                    out.converged, out.history, dominant)
-
-
-# ------------------------------------------------------------------------- the generic iteration
-
-@dataclass
-class Problem:
-    """What a formulation hands the generic iteration (:func:`iterate`). ``point`` is the
-    formulation's own record of what the iteration moves (its initial state, error terms,
-    biases); ``state`` is whatever :attr:`nominal_at` returns (the integrated nominal and
-    what its linearization needs)."""
-
-    start: object
-    nominal_at: Callable          # (point, previous state or None) → state
-    linearize: Callable           # (state, point) → (Φ (E, n, n), pre-fit residuals y (R,), H (R, n))
-    residuals: Callable           # (state, point) → pre-fit residuals y (R,) (no Jacobians)
-    prior_offset: Callable        # point → prior mean − point, (n,) error-state coordinates
-    moved: Callable               # (point, δx (n,)) → the point corrected by δx
-
-
-@dataclass
-class IterationResult:
-    """The last iteration: its point and nominal state, filtered (Xs, Ps) and smoothed
-    (xs, Pss) error states per epoch, the residual rows, and the history."""
-
-    point: object
-    state: object
-    Xs: np.ndarray
-    Ps: np.ndarray
-    xs: np.ndarray
-    Pss: np.ndarray
-    innovation: np.ndarray
-    nis: np.ndarray
-    postfit: np.ndarray
-    accepted: np.ndarray
-    reason: np.ndarray
-    iterations: int
-    converged: bool
-    history: list[dict]
-
-
-def iterate(problem: Problem, P0: np.ndarray, Qs: np.ndarray, sigma: np.ndarray, row_epoch: np.ndarray,
-            options: EstimatorOptions, layout: StateLayout) -> IterationResult:
-    """Iterated filter–smoother, any formulation: filterpy forward pass (scalar updates,
-    NIS gating) and RTS smoother on the linearization about the nominal; the smoothed
-    correction at t0 moves the point by a damped Gauss–Newton step (the largest of
-    :data:`LINE_SEARCH_STEPS` that does not raise :func:`map_cost` on the same rows); stop
-    when every correction is below ``convergence_sigma`` of its σ, after
-    ``max_iterations`` (the result is then the last nominal ⊕ its own correction: each
-    correction carried once), or when no step lowers the cost."""
-    history: list[dict] = []
-    postfit_reject = np.zeros(len(sigma), bool)
-    converged = False
-    P0_diag = np.diag(P0)
-    point = problem.start
-    state = problem.nominal_at(point, None)
-    for iteration in range(1, options.max_iterations + 1):
-        Fs, y_pre, H = problem.linearize(state, point)
-        x0 = problem.prior_offset(point)
-        kf, Xs, Ps, innov, nis, accepted, reason = _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch,
-                                                            postfit_reject, options, layout)
-        xs, Pss, _, _ = kf.rts_smoother(Xs, Ps, Fs, Qs)
-        dx0 = xs[0, :, 0]
-        ratio = float(np.max(np.abs(dx0) / np.sqrt(np.diag(Pss[0]))))
-        postfit = y_pre - np.einsum("ri,ri->r", H, xs[row_epoch, :, 0])
-        in_cost = ~postfit_reject          # every row this iteration offers (gated ones too)
-        cost = map_cost(x0, P0_diag, y_pre, sigma, in_cost)
-        step = {"iteration": iteration, "cost": cost, "max_correction_sigma": ratio,
-                "rows_in_cost": int(in_cost.sum())}
-        history.append(step)
-        if ratio < options.convergence_sigma:
-            converged = True
-            break
-        if iteration == options.max_iterations:
-            break        # unconverged: the result is this nominal ⊕ this correction (applied once)
-        for alpha in LINE_SEARCH_STEPS:
-            trial = problem.moved(point, alpha * dx0)
-            trial_state = problem.nominal_at(trial, state)
-            trial_cost = map_cost(problem.prior_offset(trial), P0_diag, problem.residuals(trial_state, trial),
-                                  sigma, in_cost)
-            if trial_cost <= cost:
-                break
-        else:
-            step["step"] = 0.0
-            break        # no step lowers the cost: stop (not converged) rather than climb
-        step["step"] = alpha
-        step["cost_after_step"] = trial_cost
-        point, state = trial, trial_state
-        postfit_reject = np.abs(postfit) > options.gate_sigma * sigma
-        postfit_reject &= accepted | (reason == "post-fit")
-    return IterationResult(point, state, Xs, Ps, xs, Pss, innov, nis, postfit, accepted, reason,
-                           iteration, converged, history)
-
-
-LINE_SEARCH_STEPS = (1.0, 0.5, 0.25, 0.125, 0.0625, 0.03125)
-"""Step lengths tried, in order, for the damped Gauss–Newton update."""
 
 
 @dataclass(frozen=True)
@@ -512,16 +418,6 @@ class InitialPoint:
         return InitialPoint(self.r0 + full[0:3], self.v0 + full[3:6], Rotation.from_rotvec(full[6:9]) * self.R0,
                             self.terms + full[N_NAV:layout.bias_offset].reshape(U, 15),
                             self.bias + full[layout.bias_offset:])
-
-
-def map_cost(prior_offset: np.ndarray, prior_variance: np.ndarray, residuals: np.ndarray,
-             sigma: np.ndarray, rows: np.ndarray) -> float:
-    """MAP cost of a nominal (no process noise along it): Σ (x̂⁻ − x)²/σ₀² over the active
-    states (P0 is diagonal) + Σ (z − h(x))²/σ² over ``rows`` — what each damped
-    Gauss–Newton step must not increase (Bell 1994, the iterated Kalman smoother as
-    Gauss–Newton; the step length by backtracking, Nocedal & Wright §3.1)."""
-    return float(np.sum(prior_offset ** 2 / prior_variance)
-                 + np.sum((residuals[rows] / sigma[rows]) ** 2))
 
 
 def attitude_noise_body(strapdown: StrapdownData, index: np.ndarray, options: EstimatorOptions) -> np.ndarray:
@@ -603,71 +499,6 @@ def _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, fram
     rows = np.flatnonzero(is_range)
     H[rows, layout.bias_offset + stations[rows]] = 1.0
     return y, np.ascontiguousarray(H[:, layout.full_index])
-
-
-def _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options, layout):
-    """filterpy forward pass, one scalar update per measurement row, NIS gating."""
-    n = len(x0)
-    kf = KalmanFilter(dim_x=n, dim_z=1)
-    kf.inv = _inv_1x1          # scalar updates: S is 1×1 (np.linalg.inv costs ~10 µs a call)
-    kf.x = x0.reshape(n, 1).copy()
-    kf.P = P0.copy()
-    E = len(Fs)
-    Xs = np.zeros((E, n, 1))
-    Ps = np.zeros((E, n, n))
-    R = len(y_pre)
-    innov = np.full(R, np.nan)
-    nis = np.full(R, np.nan)
-    accepted = np.zeros(R, bool)
-    reason = np.full(R, "", dtype=object)
-    pos = [layout.position(i) for i in range(3)]
-    armed = False
-    gate2 = options.gate_sigma ** 2
-    arm2 = options.gate_arm_position_sigma_m ** 2
-    starts = np.searchsorted(row_epoch, np.arange(E + 1)).tolist()
-    # per-row Python scalars and views, made once; F, Q and R are handed to filterpy as
-    # its attributes (predict/update use them when not passed: the same arrays, less checking)
-    R2 = (sigma ** 2).reshape(R, 1, 1)
-    r2 = (sigma ** 2).tolist()
-    ys = y_pre.tolist()
-    skip = postfit_reject.tolist()
-    Hr = [H[r:r + 1] for r in range(R)]
-    dot = np.dot
-    for e in range(E):
-        if e > 0:
-            kf.F = Fs[e]
-            kf.Q = Qs[e]
-            kf.predict()
-        for r in range(starts[e], starts[e + 1]):
-            h = Hr[r]
-            P = kf.P
-            s = dot(h, dot(P, h.T)).item() + r2[r]
-            nu = ys[r] - dot(h, kf.x).item()
-            innov[r] = nu
-            q = nu * nu / s
-            nis[r] = q
-            if not armed:
-                armed = max(P[p, p] for p in pos) < arm2
-            if skip[r]:
-                reason[r] = "post-fit"
-                continue
-            if armed and q > gate2:
-                reason[r] = "gate"
-                continue
-            kf.R = R2[r]
-            kf.update(ys[r], H=h)
-            P = kf.P + kf.P.T           # symmetrize: 0.5·(P + Pᵀ), one temporary
-            P *= 0.5
-            kf.P = P
-            accepted[r] = True
-        Xs[e] = kf.x
-        Ps[e] = kf.P
-    return kf, Xs, Ps, innov, nis, accepted, reason.astype(str)
-
-
-def _inv_1x1(S: np.ndarray) -> np.ndarray:
-    """Inverse of a 1×1 innovation covariance (``KalmanFilter.inv`` for scalar updates)."""
-    return 1.0 / S
 
 
 def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, terms, bias, C_unit,
