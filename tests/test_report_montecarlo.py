@@ -94,6 +94,9 @@ def test_envelopes_draw_the_stored_statistics(mc_file, stored):
         note = _text(fig, f"sigma_ratio:{group}")
         assert f"BET {stored['json']['sigma_ratio'][group]:.2f}" in note
         assert f"filter {stored['json']['filter_sigma_ratio'][group]:.2f}" in note
+        for arc, label in (("tracked", "tracked arc"), ("untracked", "untracked")):
+            assert (f"{label}: BET {stored['json']['arcs'][arc]['sigma_ratio'][group]:.2f}   "
+                    f"filter {stored['json']['filter_arcs'][arc]['sigma_ratio'][group]:.2f}") in note
     assert "N = 2" in fig._suptitle.get_text()
 
 
@@ -116,6 +119,9 @@ def test_nees_draws_the_stored_band_and_averages(mc_file, stored):
         np.testing.assert_array_equal(line.get_xdata(), stored["arrays"]["t"])
         np.testing.assert_array_equal(line.get_ydata(), stored["arrays"][f"{name}_nees_mean"])
         assert f"{100 * stored['json'][key]:.1f} %" in _text(fig, f"in_band:{name}")
+        arcs = stored["json"]["arcs" if name == "bet" else "filter_arcs"]
+        assert (f"tracked {100 * arcs['tracked']['nees_in_band_fraction']:.1f} %; untracked "
+                f"{100 * arcs['untracked']['nees_in_band_fraction']:.1f} %") in _text(fig, f"in_band:{name}")
         # this nominal case stays within a decade: linear axis
         assert ax.get_yscale() == "linear"
 
