@@ -31,8 +31,9 @@ adds to the range-rate noise; the resolver errors as a white attitude error on t
 preprocessor's noise gain; optional angle random walk. The white terms are added to the
 reported covariance.
 
-Iteration: damped Gauss–Newton on the MAP cost (prior + measurement terms,
-:func:`map_cost`): each smoothed correction is applied with the largest step length that
+Iteration (:mod:`estimator.iteration`, generic; this module builds the hybrid's nominal,
+Φ, Q, H and R for it): damped Gauss–Newton on the MAP cost (prior + measurement terms,
+:func:`estimator.iteration.map_cost`): each smoothed correction is applied with the largest step length that
 does not increase the cost; an unconverged result is the last nominal plus its own
 correction (each correction carried once). ``history`` holds the cost per iteration.
 """
@@ -45,7 +46,6 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 from scipy.spatial.transform import Rotation
 
@@ -58,6 +58,7 @@ from estimator.estimate import Estimate, Residuals, StateHistory
 from estimator.frames import OMEGA_EARTH_RAD_S, EarthFrames
 from estimator.gimbals import resolver_attitude_covariance
 from estimator.gravity import gravitation_m50
+from estimator.iteration import Problem, iterate
 from estimator.records import InitialState, StrapdownData, Tracking
 from estimator.strapdown import N_NAV, ErrorTerms, integrate, transition
 
@@ -384,7 +385,6 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     layout = build_layout(options, len(tracking.stations.name), stations[kinds == "range"], units,
                           stations, kinds)
     modifiers = RowModel.of(options, tracking.stations, geometry)
-    n = layout.n
     term_sig = options.term_sigmas()
 
     # a-priori values (kept fixed across iterations: MAP Gauss–Newton)
@@ -399,9 +399,6 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
                               stpar.prior_sigmas(options, layout.n_stations).ravel() ** 2])
     P0 = np.diag(P0_full[layout.full_index])
 
-    history: list[dict] = []
-    postfit_reject = np.zeros(len(rows), bool)
-    converged = False
     Qs = _process_noise(t[epoch_index], layout, options)      # the same every iteration
     R_P_b = Rotation.from_quat(strapdown.q_platform_body[first], scalar_first=True)
     if unit_index is None:
@@ -410,19 +407,28 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     def nominal_at(point: InitialPoint, previous):
         """The nominal integrated from ``point`` and the platform of each unit in M50."""
         C_mp = (point.R0 * R_x0_P).as_matrix()
-        if previous is None and U > 1:                 # the attitude where later units take over
-            previous = integrate(t, inputs.w_x, inputs.f_x, point.r0, point.v0,
-                                 point.R0.as_quat(scalar_first=True), frames,
-                                 gravity_degree=options.gravity_degree)
+        prev = None if previous is None else previous[0]
+        if prev is None and U > 1:                     # the attitude where later units take over
+            prev = integrate(t, inputs.w_x, inputs.f_x, point.r0, point.v0,
+                             point.R0.as_quat(scalar_first=True), frames,
+                             gravity_degree=options.gravity_degree)
         # each later unit's platform in M50: the body attitude where it takes over times its
         # resolver attitude there (from the previous nominal; the terms are small, so an
         # arcminute here is immaterial)
-        C_mps = np.stack([C_mp] + [(Rotation.from_quat(previous.q[j_u], scalar_first=True) * R_P_b[u].inv())
+        C_mps = np.stack([C_mp] + [(Rotation.from_quat(prev.q[j_u], scalar_first=True) * R_P_b[u].inv())
                                    .as_matrix() for u, j_u in enumerate(first) if u > 0])
         nom = integrate(t, inputs.w_x, inputs.f_x, point.r0, point.v0, point.R0.as_quat(scalar_first=True),
                         frames, C_m50_platform=C_mps, terms=[ErrorTerms.from_vector(x) for x in point.terms],
                         gravity_degree=options.gravity_degree, unit_index=unit_index)
         return nom, C_mps
+
+    def linearize(state, point: InitialPoint):
+        nom, C_mps = state
+        Phi_nn, Phi_ne = transition(nom, C_mps, epoch_index, frames, max_step_s=options.transition_step_s,
+                                    gravity_degree=options.gravity_degree, unit_index=unit_index)
+        y, H = _linearize_rows(nom, j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout,
+                               modifiers)
+        return _full_transitions(Phi_nn, Phi_ne, layout), y, H
 
     def prior_offset(point: InitialPoint) -> np.ndarray:
         """Prior mean − ``point`` in error-state coordinates (active states)."""
@@ -430,70 +436,27 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
                                 -point.terms.ravel(), -point.bias])
         return full0[layout.full_index]
 
-    def residuals_at(nom, point: InitialPoint) -> np.ndarray:
-        return _linearize_rows(nom, j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout,
+    def residuals_at(state, point: InitialPoint) -> np.ndarray:
+        return _linearize_rows(state[0], j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout,
                                modifiers)[0]
 
-    point = InitialPoint(r_prior.copy(), v_prior.copy(), R_prior, np.zeros((U, 15)),
-                         np.zeros(layout.full_n - layout.bias_offset))
-    nominal, C_mps = nominal_at(point, None)
-    P0_diag = np.diag(P0)
-    for iteration in range(1, options.max_iterations + 1):
-        Phi_nn, Phi_ne = transition(nominal, C_mps, epoch_index, frames,
-                                    max_step_s=options.transition_step_s,
-                                    gravity_degree=options.gravity_degree, unit_index=unit_index)
-        Fs = _full_transitions(Phi_nn, Phi_ne, layout)
-        y_pre, H = _linearize_rows(nominal, j, dt_row, kinds, stations, z, point.bias, geometry, frames,
-                                   layout, modifiers)
-        x0 = prior_offset(point)
-        forward = _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options,
-                           layout)
-        kf, Xs, Ps, innov, nis, accepted, reason = forward
-        xs, Pss, _, _ = kf.rts_smoother(Xs, Ps, Fs, Qs)
-        dx0 = xs[0, :, 0]
-        dx0[layout.consider] = 0.0       # considered: never corrected
-        ratio = float(np.max(np.abs(dx0) / np.sqrt(np.diag(Pss[0]))))
-        postfit = y_pre - np.einsum("ri,ri->r", H, xs[row_epoch, :, 0])
-        in_cost = ~postfit_reject          # every row this iteration offers (gated ones too)
-        cost = map_cost(x0, P0_diag, y_pre, sigma, in_cost)
-        step = {"iteration": iteration, "cost": cost, "max_correction_sigma": ratio,
-                "rows_in_cost": int(in_cost.sum())}
-        history.append(step)
-        if ratio < options.convergence_sigma:
-            converged = True
-            break
-        if iteration == options.max_iterations:
-            break        # unconverged: the result is this nominal ⊕ this correction (applied once)
-        # damped Gauss–Newton: the largest step α·dx0 (α = 1, ½, ¼ …) that does not increase
-        # the MAP cost on the same rows; the nominal is re-integrated there and re-linearized
+    def moved(point: InitialPoint, dx: np.ndarray) -> InitialPoint:
         full = np.zeros(layout.full_n)
-        full[layout.full_index] = dx0
-        for alpha in LINE_SEARCH_STEPS:
-            trial = point.moved(alpha * full, layout)
-            trial_nominal, trial_C = nominal_at(trial, nominal)
-            trial_cost = map_cost(prior_offset(trial), P0_diag, residuals_at(trial_nominal, trial),
-                                  sigma, in_cost)
-            if trial_cost <= cost:
-                break
-        else:
-            step["step"] = 0.0
-            break        # no step lowers the cost: stop (not converged) rather than climb
-        step["step"] = alpha
-        step["cost_after_step"] = trial_cost
-        point, nominal, C_mps = trial, trial_nominal, trial_C
-        postfit_reject = np.abs(postfit) > options.gate_sigma * sigma
-        postfit_reject &= accepted | (reason == "post-fit")
+        full[layout.full_index] = dx
+        return point.moved(full, layout)
 
+    start = InitialPoint(r_prior.copy(), v_prior.copy(), R_prior, np.zeros((U, 15)),
+                         np.zeros(layout.full_n - layout.bias_offset))
+    problem = Problem(start=start, nominal_at=nominal_at, linearize=linearize, residuals=residuals_at,
+                      prior_offset=prior_offset, moved=moved, consider=layout.consider)
+    out = iterate(problem, P0, Qs, sigma, row_epoch, options, [layout.position(i) for i in range(3)])
     residuals = Residuals(t=t_m[rows], station=stations, kind=kinds, value=z, sigma=sigma,
-                          innovation=innov, nis=nis, postfit=postfit, accepted=accepted,
-                          reason=reason)
-    C_unit = list(C_mps)
-    return _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, point.terms,
-                   point.bias, C_unit, strapdown, residuals, iteration, converged, history, dominant)
-
-
-LINE_SEARCH_STEPS = (1.0, 0.5, 0.25, 0.125, 0.0625, 0.03125)
-"""Step lengths tried, in order, for the damped Gauss–Newton update."""
+                          innovation=out.innovation, nis=out.nis, postfit=out.postfit, accepted=out.accepted,
+                          reason=out.reason)
+    nominal, C_mps = out.state
+    return _result(options, layout, nominal, inputs, epoch_index, out.Xs, out.Ps, out.xs, out.Pss,
+                   out.point.terms, out.point.bias, list(C_mps), strapdown, residuals, out.iterations,
+                   out.converged, out.history, dominant)
 
 
 @dataclass(frozen=True)
@@ -513,16 +476,6 @@ class InitialPoint:
         return InitialPoint(self.r0 + full[0:3], self.v0 + full[3:6], Rotation.from_rotvec(full[6:9]) * self.R0,
                             self.terms + full[N_NAV:layout.bias_offset].reshape(U, 15),
                             self.bias + full[layout.bias_offset:])
-
-
-def map_cost(prior_offset: np.ndarray, prior_variance: np.ndarray, residuals: np.ndarray,
-             sigma: np.ndarray, rows: np.ndarray) -> float:
-    """MAP cost of a nominal (no process noise along it): Σ (x̂⁻ − x)²/σ₀² over the active
-    states (P0 is diagonal) + Σ (z − h(x))²/σ² over ``rows`` — what each damped
-    Gauss–Newton step must not increase (Bell 1994, the iterated Kalman smoother as
-    Gauss–Newton; the step length by backtracking, Nocedal & Wright §3.1)."""
-    return float(np.sum(prior_offset ** 2 / prior_variance)
-                 + np.sum((residuals[rows] / sigma[rows]) ** 2))
 
 
 def attitude_noise_body(strapdown: StrapdownData, index: np.ndarray, options: EstimatorOptions) -> np.ndarray:
@@ -643,81 +596,6 @@ def _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, fram
         p_hat = bias[layout.n_stations:].reshape(layout.n_stations, stpar.N_PARAM)[stations]
         y = y - np.einsum("np,np->n", D, p_hat)
     return y, np.ascontiguousarray(H[:, layout.full_index])
-
-
-def _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options, layout):
-    """filterpy forward pass, one scalar update per measurement row, NIS gating; the
-    consider parameters (``layout.consider``) are restored after each update (Schmidt:
-    K = 0 on them, so their estimate and their own covariance keep the prior, while the
-    cross-covariances follow the full update)."""
-    n = len(x0)
-    kf = KalmanFilter(dim_x=n, dim_z=1)
-    kf.inv = _inv_1x1          # scalar updates: S is 1×1 (np.linalg.inv costs ~10 µs a call)
-    kf.x = x0.reshape(n, 1).copy()
-    kf.P = P0.copy()
-    E = len(Fs)
-    Xs = np.zeros((E, n, 1))
-    Ps = np.zeros((E, n, n))
-    R = len(y_pre)
-    innov = np.full(R, np.nan)
-    nis = np.full(R, np.nan)
-    accepted = np.zeros(R, bool)
-    reason = np.full(R, "", dtype=object)
-    pos = [layout.position(i) for i in range(3)]
-    armed = False
-    gate2 = options.gate_sigma ** 2
-    arm2 = options.gate_arm_position_sigma_m ** 2
-    starts = np.searchsorted(row_epoch, np.arange(E + 1)).tolist()
-    # per-row Python scalars and views, made once; F, Q and R are handed to filterpy as
-    # its attributes (predict/update use them when not passed: the same arrays, less checking)
-    R2 = (sigma ** 2).reshape(R, 1, 1)
-    r2 = (sigma ** 2).tolist()
-    ys = y_pre.tolist()
-    skip = postfit_reject.tolist()
-    Hr = [H[r:r + 1] for r in range(R)]
-    dot = np.dot
-    consider = layout.consider
-    n_c = len(consider)
-    cc = np.ix_(consider, consider)
-    x_c, P_cc = x0.reshape(n, 1)[consider].copy(), P0[cc].copy()
-    for e in range(E):
-        if e > 0:
-            kf.F = Fs[e]
-            kf.Q = Qs[e]
-            kf.predict()
-        for r in range(starts[e], starts[e + 1]):
-            h = Hr[r]
-            P = kf.P
-            s = dot(h, dot(P, h.T)).item() + r2[r]
-            nu = ys[r] - dot(h, kf.x).item()
-            innov[r] = nu
-            q = nu * nu / s
-            nis[r] = q
-            if not armed:
-                armed = max(P[p, p] for p in pos) < arm2
-            if skip[r]:
-                reason[r] = "post-fit"
-                continue
-            if armed and q > gate2:
-                reason[r] = "gate"
-                continue
-            kf.R = R2[r]
-            kf.update(ys[r], H=h)
-            P = kf.P + kf.P.T           # symmetrize: 0.5·(P + Pᵀ), one temporary
-            P *= 0.5
-            if n_c:
-                kf.x[consider] = x_c
-                P[cc] = P_cc
-            kf.P = P
-            accepted[r] = True
-        Xs[e] = kf.x
-        Ps[e] = kf.P
-    return kf, Xs, Ps, innov, nis, accepted, reason.astype(str)
-
-
-def _inv_1x1(S: np.ndarray) -> np.ndarray:
-    """Inverse of a 1×1 innovation covariance (``KalmanFilter.inv`` for scalar updates)."""
-    return 1.0 / S
 
 
 def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, terms, bias, C_unit,
