@@ -21,6 +21,7 @@ from estimator.records import Stations
 from sim.cli import main
 from sim.runner import run
 from sim.scenario import Scenario
+from sim.sensors.tracking import EFFECTS_OFF
 
 ARCSEC_DEG = 1.0 / 3600.0
 # DESIGN.md "Accuracy limit": smoothed 1σ RSS, rms over the arc
@@ -41,15 +42,20 @@ def variant(scenario, **changes) -> Scenario:
     return Scenario.model_validate(data)
 
 
+OWN_WORLD = {f"sensors.tracking.{k}": v for k, v in EFFECTS_OFF.items()}
+"""The radar rows as the filter's own h(x): the world of DESIGN.md's covariance analysis
+(LIMIT). The world with light time, refraction and station errors: test_world_tracking."""
+
+
 def run_variant(sts1_truth, tmp_path, name, **changes):
     scenario, truth = sts1_truth
-    return run(variant(scenario, **changes), tmp_path / f"{name}.h5", truth=truth)
+    return run(variant(scenario, **{**OWN_WORLD, **changes}), tmp_path / f"{name}.h5", truth=truth)
 
 
 @pytest.fixture(scope="module")
 def nominal(sts1_truth, tmp_path_factory):
     scenario, truth = sts1_truth
-    return run(scenario, tmp_path_factory.mktemp("estimate") / "nominal.h5", truth=truth)
+    return run(variant(scenario, **OWN_WORLD), tmp_path_factory.mktemp("estimate") / "nominal.h5", truth=truth)
 
 
 # ------------------------------------------------------------------ accuracy and consistency
@@ -176,7 +182,7 @@ def test_outliers_are_rejected(sts1_truth, tmp_path, nominal):
     from estimator.filter import estimate
     from sim.estimation import estimator_options
     from sim.score import score_estimate
-    scenario = variant(sts1_truth[0], **{"sensors.tracking.outlier_fraction": 0.01,
+    scenario = variant(sts1_truth[0], **{**OWN_WORLD, "sensors.tracking.outlier_fraction": 0.01,
                                          "sensors.tracking.outlier_sigma_factor": 50.0,
                                          "sensors.tracking.outlier_mode": "fixed"})
     r = run(scenario, tmp_path / "outliers.h5", truth=sts1_truth[1])

@@ -270,3 +270,34 @@ def test_estimator_station_partials_reproduce_the_world(truth, frames):
         worst = np.abs(actual[rows] - predicted[rows]).max()
         print(f"\n{kind}: world effect rms {np.sqrt(np.mean(actual[rows] ** 2)):.3e}, partials miss {worst:.1e}")
         assert worst < tol, (kind, worst)
+
+
+# ------------------------------------------------------------------ the estimator in that world
+
+def test_bet_in_the_world_with_every_effect(sts1_truth, tmp_path):
+    """sts1_nominal as it is (every tracking effect on, modelled or estimated): the BET stays
+    inside its formal σ, and the survey states carry the cost (seed 1 measured 2.75 m
+    tracked, formal σ 3.49 m; 52.3 m whole; 1.52 m with every effect off)."""
+    from sim.runner import run
+
+    scenario, truth = sts1_truth
+    r = run(scenario, tmp_path / "world.h5", truth=truth)
+    b = r.summary["bet"]
+    print(f"\nBET tracked {b['tracked_pos_rms_m']:.2f} m (σ {b['tracked_sigma_pos_rms_m']:.2f}), "
+          f"{b['tracked_vel_rms_mps'] * 100:.2f} cm/s, {b['tracked_att_rms_deg'] * 3600:.1f}″; whole "
+          f"{b['pos_rms_m']:.1f} m; within 3σ tracked {b['within_3sigma_fraction_tracked']:.4f}")
+    assert r.estimate.converged and np.all(r.estimate.residuals.accepted)
+    assert b["within_3sigma_fraction_tracked"] >= 0.99 and b["within_3sigma_fraction"] >= 0.99
+    assert b["tracked_pos_rms_m"] <= 5.5 and b["tracked_vel_rms_mps"] <= 0.05 and b["pos_rms_m"] <= 105.0
+    assert 0.5 <= b["tracked_pos_rms_m"] / b["tracked_sigma_pos_rms_m"] <= 1.6
+    # the station parameters the filter solved, against the draws (z-scores)
+    from estimator.station_parameters import NAMES
+    drawn = r.sensors.errors["tracking"]
+    true = np.zeros_like(r.estimate.station_parameters)
+    true[:, 0:3] = drawn["survey_enu_m"][0]
+    true[:, 3] = drawn["clock_offset_s"][0]
+    true[:, 4:6] = drawn["angle_bias_rad"][0]
+    sig = r.estimate.station_parameters_sigma
+    z = (r.estimate.station_parameters[:, :6] - true[:, :6]) / sig[:, :6]
+    print("station parameter z:", dict(zip(NAMES[:6], np.round(z, 2).T.tolist())))
+    assert np.all(sig[:, :6] > 0) and np.max(np.abs(z)) < 3.5
