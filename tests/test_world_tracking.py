@@ -239,10 +239,14 @@ def test_each_term_alone_against_its_closed_form(truth, frames):
 def test_terms_draw_from_their_own_streams(truth, frames):
     """Adding a term never changes another's draw, nor the noise."""
     a, ea = errors_alone(truth, frames, station_survey_sigma_m=2.0, range_sigma_m=5.0)
-    b, eb = errors_alone(truth, frames, station_survey_sigma_m=2.0, range_sigma_m=5.0, clock_offset_sigma_ms=0.1,
+    b, eb = errors_alone(truth, frames, station_survey_sigma_m=2.0, range_sigma_m=5.0,
                          angle_bias_sigma_mrad=0.02, troposphere=True, light_time=True)
     assert np.array_equal(ea["survey_enu_m"], eb["survey_enu_m"]) and np.array_equal(ea["noise"], eb["noise"])
     assert np.array_equal(ea["surface_refractivity_n"], eb["surface_refractivity_n"])
+    # a clock offset moves the visible rows (the noise is drawn per row); the other draws stay
+    c, ec = errors_alone(truth, frames, station_survey_sigma_m=2.0, range_sigma_m=5.0, clock_offset_sigma_ms=0.1,
+                         angle_bias_sigma_mrad=0.02)
+    assert np.array_equal(ec["survey_enu_m"], ea["survey_enu_m"]) and np.array_equal(ec["angle_bias_rad"], eb["angle_bias_rad"])
 
 
 def test_estimator_station_partials_reproduce_the_world(truth, frames):
