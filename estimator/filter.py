@@ -145,10 +145,12 @@ class EstimatorOptions(BaseModel):
 SENSOR_DEFAULTS = {
     "prior_attitude_arcsec": 36.0, "prior_gyro_bias_deg_h": 0.022, "prior_accel_bias_ug": 10.0,
     "prior_accel_scale_ppm": 100.0, "prior_gyro_g_sensitive_deg_h_g": 0.025,
-    "prior_gyro_g2_sensitive_deg_h_g2": 0.025, "prior_range_bias_m": 10.0, "accel_noise_ug": 5.0,
+    "prior_gyro_g2_sensitive_deg_h_g2": 0.025, "prior_range_bias_m": 5.0, "accel_noise_ug": 5.0,
     "gyro_random_drift_deg_rt_h": 0.0, "velocity_quantum_mps": 0.01, "downlist_interval_s": 1.0,
-    "resolver_sigma_arcsec": 13.3, "navbase_pitch_deg": 10.6}
-"""Table 1 (calibrated) values of the sensor fields, for flight data with no better knowledge."""
+    "resolver_sigma_arcsec": math.hypot(20.0 / math.sqrt(12.0), 12.0), "navbase_pitch_deg": 10.6}
+"""Table 1 (calibrated) values of the sensor fields, for flight data with no better knowledge
+(resolvers: 20″ quantization and 12″ noise per gimbal; range bias: the tracking section's
+default σ)."""
 
 
 def options_from(fields: dict) -> EstimatorOptions:
