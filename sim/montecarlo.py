@@ -243,7 +243,8 @@ def statistics(records: list[dict]) -> dict:
         idx = np.searchsorted(r["t"], grid)
         return r[name][idx]
 
-    tracked = np.stack([(grid >= r["tracked_s"][0]) & (grid <= r["tracked_s"][1]) for r in records])
+    spans = [r.get("tracked_s", (np.nan, np.nan)) for r in records]      # NaN: no tracked arc
+    tracked = np.stack([(grid >= a) & (grid <= b) for a, b in spans])
     out_json: dict = {"runs": n}
     arrays: dict = {"t": (grid, "s", "common 1 Hz grid")}
     lo, hi = chi2.ppf([0.025, 0.975], 9 * n) / n

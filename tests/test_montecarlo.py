@@ -160,7 +160,8 @@ def test_statistics_of_a_consistent_gaussian_population():
     records = []
     for k in range(n):
         sig = np.tile(np.array([3.0, 3.0, 3.0, 0.02, 0.02, 0.02, 1e-4, 1e-4, 1e-4]), (E, 1))
-        rec = {"k": k, "seed": k, "t": np.arange(E, dtype=float), "summary_json": json.dumps({"bet": {"x": 1.0}, "filter": {"x": 2.0}})}
+        rec = {"k": k, "seed": k, "t": np.arange(E, dtype=float), "summary_json": json.dumps({"bet": {"x": 1.0}, "filter": {"x": 2.0}}),
+               "tracked_s": np.array([150.0 + k % 5, 349.0 - k % 3])}        # each run its own arc
         for name in ("bet", "filter"):
             e = sig * rng.standard_normal((E, 9))
             rec[f"{name}_error"], rec[f"{name}_sigma"] = e, sig
@@ -171,6 +172,13 @@ def test_statistics_of_a_consistent_gaussian_population():
     assert all(abs(v - 1.0) < 0.02 for v in s["sigma_ratio"].values())
     assert 0.92 <= s["nees_in_band_fraction"] <= 0.98
     assert s["bet"]["x"] == {"mean": 1.0, "p50": 1.0, "p95": 1.0}
+    for key in ("arcs", "filter_arcs"):
+        for arc, epochs in (("tracked", 200), ("untracked", 206)):   # arc edges vary by run
+            a = s[key][arc]
+            print(key, arc, a)
+            assert a["epochs"] == epochs
+            assert all(abs(v - 1.0) < 0.03 for v in a["sigma_ratio"].values())
+            assert 0.90 <= a["nees_in_band_fraction"] <= 0.99 and abs(a["nees_mean"] - 9.0) < 0.15
 
 
 @pytest.mark.parametrize("args, needle", [
