@@ -229,6 +229,14 @@ def _check_inputs(strapdown: StrapdownData, tracking: Tracking, initial: Initial
     check_time_series("strapdown", strapdown, ("w_body", "f_body"))
     if strapdown.q_platform_body is not None:
         check_time_series("strapdown", strapdown, ("q_platform_body",))
+    check_tracking(tracking)
+    if abs(initial.t - strapdown.t[0]) > 1e-6:
+        raise InputError(f"initial_state: t = {initial.t:.6f} s is not the first strapdown time "
+                         f"{strapdown.t[0]:.6f} s")
+
+
+def check_tracking(tracking: Tracking) -> None:
+    """Tracking rows the estimator can use: some, finite, σ > 0, every station listed."""
     if tracking is None or len(tracking.t) == 0:
         raise InputError("tracking: no measurements (the estimator needs /tracking)")
     for name in ("t", "value", "sigma"):
@@ -247,9 +255,6 @@ def _check_inputs(strapdown: StrapdownData, tracking: Tracking, initial: Initial
         i = int(np.flatnonzero(bad)[0])
         raise InputError(f"tracking: station {st[i]} at row {i} is not in /tracking/stations "
                          f"({n_st} stations)")
-    if abs(initial.t - strapdown.t[0]) > 1e-6:
-        raise InputError(f"initial_state: t = {initial.t:.6f} s is not the first strapdown time "
-                         f"{strapdown.t[0]:.6f} s")
 
 
 # ------------------------------------------------------------------------- the estimator
@@ -578,7 +583,8 @@ def read_inputs(path, tracking_path=None):
     """Everything :func:`estimate` needs from result or flight files.
 
     ``path`` holds ``/strapdown`` (or ``/imu/N``, then preprocessed with the default
-    options), ``/initial_state`` and the root attribute ``epoch_utc`` (``dut1_s``
+    options), optionally ``/initial_state`` (None when absent: see
+    :mod:`estimator.initial_state`) and the root attribute ``epoch_utc`` (``dut1_s``
     optional); ``/tracking`` comes from ``tracking_path`` if given, else from ``path``.
     Returns (strapdown, tracking, initial, frames)."""
     from estimator.h5store import open_h5
@@ -595,7 +601,7 @@ def read_inputs(path, tracking_path=None):
             strapdown = preprocess([PlatformData.from_h5(f, u) for u in PlatformData.units_in(f)]).strapdown
         else:
             raise InputError(f"{path}: no /strapdown and no /imu/N groups")
-        initial = InitialState.from_h5(f)
+        initial = InitialState.from_h5(f) if "initial_state" in f else None
         if tracking_path is None:
             tracking = Tracking.from_h5(f)
     if tracking_path is not None:

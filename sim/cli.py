@@ -187,12 +187,15 @@ def cmd_estimate(args) -> int:
     from estimator.h5store import atomic_h5, open_h5
     source = args.file
     output = args.output or source.with_name(source.stem + ".bet.h5")
-    _output(output, source, args.tracking)
+    from estimator.initial_state import choose, summary_line
+    _output(output, source, args.tracking, args.initial_state)
     fields = {"formulation": args.formulation} if args.formulation else {}
     options = options_from(fields)
     strapdown, tracking, initial, frames = read_inputs(source, args.tracking)
     start = time.perf_counter()
     try:
+        initial, options, initial_record = choose(strapdown, tracking, frames, options, initial,
+                                                  args.initial_state, args.fit_window)
         est = estimate(strapdown, tracking, initial, frames, options)
     except InputError as exc:
         blame = args.tracking if (args.tracking and str(exc).startswith("tracking")) else source
@@ -201,7 +204,8 @@ def cmd_estimate(args) -> int:
     from sim.score import residual_counts
     summary = {"file": str(source), "formulation": est.formulation, "iterations": est.iterations,
                "converged": est.converged, "timing": {"estimate_s": round(elapsed, 3)},
-               "residuals": residual_counts(est.residuals), "output": str(output)}
+               "residuals": residual_counts(est.residuals), "initial_state": initial_record,
+               "output": str(output)}
     with open_h5(source) as f:
         if "truth" in f:
             from sim.score import score_estimate
@@ -222,6 +226,8 @@ def cmd_estimate(args) -> int:
                 del out["tracking"]
             tracking.to_h5(out)
         est.to_h5(out)
+        out[f"estimate/{est.formulation}"].attrs["initial_state_source"] = initial_record["source"]
+        out[f"estimate/{est.formulation}"].attrs["initial_state_json"] = json.dumps(initial_record)
         out.attrs["estimate_summary_json"] = json.dumps(summary)
     if args.json:
         print(_dumps(summary))
@@ -229,6 +235,7 @@ def cmd_estimate(args) -> int:
         print(f"wrote {output}: /estimate/{est.formulation}, {len(est.t)} epochs, "
               f"{est.iterations} iterations ({'converged' if est.converged else 'NOT converged'}), "
               f"{summary['residuals']['accepted']} of {summary['residuals']['offered']} measurements accepted")
+        print(summary_line(initial_record))
         if "bet" in summary:
             b = summary["bet"]
             print(f"BET vs truth: pos {b['pos_rms_m']:.2f} m, vel {b['vel_rms_mps']:.4f} m/s, "
@@ -476,13 +483,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("estimate", help="strapdown data + tracking → BET (filter and smoother)")
-    p.add_argument("file", type=Path, help="HDF5 file with /strapdown (or /imu/N), /initial_state, "
-                   "/tracking and the root attribute epoch_utc")
+    p.add_argument("file", type=Path, help="HDF5 file with /strapdown (or /imu/N), /tracking, the "
+                   "root attribute epoch_utc and optionally /initial_state")
     p.add_argument("--tracking", type=Path, help="HDF5 file with /tracking (default: FILE)")
     p.add_argument("-o", "--output", type=Path, default=None,
                    help="output HDF5 file: FILE's groups plus /estimate/<formulation> (default FILE.bet.h5)")
     p.add_argument("--formulation", choices=["hybrid", "classical", "classical_no_misalignment"],
                    help="default hybrid")
+    p.add_argument("--initial-state", type=Path, default=None, metavar="FILE",
+                   help="a-priori state, YAML or JSON: t, r_m50, v_m50 [, sigma_position_m, "
+                   "sigma_velocity_mps] (default: FILE's /initial_state, else fitted to the tracking)")
+    p.add_argument("--fit-window", type=float, default=120.0, metavar="S",
+                   help="without an initial state: seconds of the first tracking to fit (default 120)")
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     p.set_defaults(func=cmd_estimate)
 
@@ -589,7 +601,7 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         message = str(exc)
         source = getattr(args, "scenario", None)
-        named = [str(getattr(args, a)) for a in ("scenario", "truth", "sensors", "file", "tracking",
+        named = [str(getattr(args, a)) for a in ("scenario", "truth", "sensors", "file", "tracking", "initial_state",
                                                   "results", "output", "outdir") if getattr(args, a, None)]
         if source is not None and not any(message.startswith(n) for n in named):
             message = f"{source}: {message}"
