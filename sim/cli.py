@@ -243,6 +243,28 @@ def cmd_estimate(args) -> int:
     return 0
 
 
+def cmd_import(args) -> int:
+    from estimator.h5store import atomic_h5
+    from estimator.tables import import_tables
+    _output(args.output, args.manifest)
+    records = import_tables(args.manifest)
+    with atomic_h5(args.output) as f:
+        records.to_h5(f)
+        f.attrs["source"] = str(args.manifest)
+    parts = [f"imu {r.unit}: {len(r.t)} samples" for r in records.imu]
+    parts += [f"{name}: {len(rec.t)} rows" for name, rec in (("acip", records.acip), ("tracking", records.tracking),
+                                                             ("strapdown", records.strapdown)) if rec is not None]
+    print(f"wrote {args.output}: " + "; ".join(parts))
+    return 0
+
+
+def cmd_export(args) -> int:
+    from estimator.tables import export_tables
+    _output(args.output, args.file, directory=True)
+    print(f"wrote {export_tables(args.file, args.output)}")
+    return 0
+
+
 def score_file(path: Path, truth_path: Path, formulation: str | None = None) -> dict:
     """The run summary of ``bet run`` (sim.runner.execute's keys) for a file made step by
     step: ``/strapdown`` (bet preprocess) scored against ``truth_path``'s ``/truth``, and
@@ -498,6 +520,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     p.set_defaults(func=cmd_estimate)
 
+    p = sub.add_parser("import", help="text tables (a YAML manifest and CSVs) → our HDF5 layout")
+    p.add_argument("manifest", type=Path, help="manifest YAML (README: Bring your own flight)")
+    p.add_argument("-o", "--output", type=Path, required=True, help="output HDF5 file")
+    p.set_defaults(func=cmd_import)
+
+    p = sub.add_parser("export", help="any of our HDF5 files → DIR/manifest.yaml and its CSV tables")
+    p.add_argument("file", type=Path, help="HDF5 file (bet sense, preprocess, run, import …)")
+    p.add_argument("-o", "--output", type=Path, required=True, help="output folder")
+    p.set_defaults(func=cmd_export)
+
     p = sub.add_parser("score", help="score a file made step by step (bet preprocess [→ bet estimate]) "
                        "against a truth file: the summary of bet run")
     p.add_argument("file", type=Path, help="HDF5 file with /strapdown (and /estimate/<formulation>)")
@@ -586,7 +618,8 @@ def main(argv: list[str] | None = None) -> int:
             with contextlib.suppress(ValueError):    # not in the main thread: leave it
                 signal.signal(sig, _terminate)
                 previous[sig] = current
-    source = getattr(args, "sensors", None) or getattr(args, "file", None) or getattr(args, "results", None)
+    source = (getattr(args, "sensors", None) or getattr(args, "file", None) or getattr(args, "results", None)
+              or getattr(args, "manifest", None))
     h5store.interrupted = False
     try:
         lines: list[str] = []
@@ -601,7 +634,7 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         message = str(exc)
         source = getattr(args, "scenario", None)
-        named = [str(getattr(args, a)) for a in ("scenario", "truth", "sensors", "file", "tracking", "initial_state",
+        named = [str(getattr(args, a)) for a in ("scenario", "truth", "sensors", "file", "tracking", "initial_state", "manifest",
                                                   "results", "output", "outdir") if getattr(args, a, None)]
         if source is not None and not any(message.startswith(n) for n in named):
             message = f"{source}: {message}"
