@@ -118,13 +118,18 @@ def _read_results(path: Path):
     from estimator.records import AcipData, PlatformData, StrapdownData
     from sim.truth import Truth
     with open_h5(path) as f:
-        truth = Truth.from_h5(f)
-        strapdown = StrapdownData.from_h5(f)
+        truth = Truth.from_h5(f) if "truth" in f else None      # flight data: none
         acip = AcipData.from_h5(f) if "acip" in f else None
         imu = {n: PlatformData.from_h5(f, n) for n in PlatformData.units_in(f)}
-        scenario = yaml.safe_load(f.attrs["scenario_yaml"])
+        scenario = (yaml.safe_load(f.attrs["scenario_yaml"]) if "scenario_yaml" in f.attrs
+                    else {"epoch_utc": str(f.attrs.get("epoch_utc", "")) or None})
         options = (PreprocessOptions.model_validate_json(f["preprocess"].attrs["options_json"])
                    if "preprocess" in f else PreprocessOptions())
+        if "strapdown" in f or not imu:
+            strapdown = StrapdownData.from_h5(f)
+        else:                                  # e.g. bet import: preprocessed as bet estimate does
+            from estimator.preprocess import preprocess
+            strapdown = preprocess(list(imu.values()), options).strapdown
     return truth, strapdown, acip, imu, scenario, options
 
 
@@ -148,8 +153,9 @@ def make_figures(results: str | Path, outdir: str | Path, gap_s: tuple[float, fl
             return montecarlo_figures(results, outdir)
         formulations = Estimate.formulations_in(f)
         has_truth = "truth" in f
+        has_imu = "imu" in f
     out = []
-    if has_truth or not formulations:
+    if has_truth or not formulations or has_imu:
         out += paper_figures(results, outdir, gap_s, window_s)
     if formulations:
         out += estimate_figures(results, outdir)
@@ -241,13 +247,23 @@ def _unit(data) -> int:
 
 def _plan(data, window_s=None, gap_s=None) -> FigurePlan:
     truth, strapdown, _, imu, scenario, _ = data
-    reversals = scenario["truth"]["bank"].get("reversal_times_s") or [float(truth.t[len(truth.t) // 2])]
+    reversals = scenario.get("truth", {}).get("bank", {}).get("reversal_times_s")
+    if not reversals and truth is not None:
+        reversals = [float(truth.t[len(truth.t) // 2])]
+    if not reversals:                          # flight data: the first roll above half the largest rate
+        roll = np.abs(strapdown.w_body[:, 0])
+        reversals = [float(strapdown.t[np.argmax(roll > 0.5 * roll.max())])]
     return FigurePlan(strapdown.t, imu, _unit(data), sorted(reversals), window_s, gap_s)
 
 
 def figure_plan(results: str | Path, window_s=None, gap_s=None) -> FigurePlan:
     """The :class:`FigurePlan` :func:`paper_figures` follows for a results file."""
     return _plan(_read_results(Path(results)), window_s, gap_s)
+
+
+def _present(*series, f=lambda s: s) -> list:
+    """The series that exist (no truth in flight data), each through ``f``."""
+    return [f(s) for s in series if s is not None]
 
 
 def paper_figures(results: str | Path, outdir: str | Path, gap_s: tuple[float, float] | None = None,
@@ -275,23 +291,27 @@ def paper_figures(results: str | Path, outdir: str | Path, gap_s: tuple[float, f
             continue
         names = "fig4, fig5, fig6" if name == "fig4" else name
         warnings.warn(f"{names} not drawn: {why}", stacklevel=2)
-    truth_s = Series("truth (JSBSim)", truth.t, truth.w_body, truth.f_body,
-                     dict(color="k", lw=0.8, ls="--"))
+    truth_s = None if truth is None else Series("truth (JSBSim)", truth.t, truth.w_body, truth.f_body,
+                                                 dict(color="k", lw=0.8, ls="--"))
+    if truth is None and plan.gap is not None and plan.gap_in_file:
+        warnings.warn("fig8 not drawn: the lost samples of the file's gap are not in the file and "
+                      "there is no /truth to compare with", stacklevel=2)
+        plan.gap = None
     imu_s = Series(f"IMU-derived ({options.smoothing})", strapdown.t, strapdown.w_body,
                    strapdown.f_body, dict(color="tab:blue", lw=1.0))
     all6 = [("w", 0), ("w", 1), ("w", 2), ("f", 0), ("f", 1), ("f", 2)]
     out = [figure_channels(outdir / "fig3.png", "Fig. 3  Dynamic data over the entry",
-                           [imu_s, truth_s], all6, xlabel=xlabel)]
+                           _present(imu_s, truth_s), all6, xlabel=xlabel)]
     if plan.window is not None:
         w = lambda s: _window(s, *plan.window)  # noqa: E731
         out.append(figure_channels(outdir / "fig4.png", "Fig. 4  IMU-derived data, first roll reversal",
-                                   [w(imu_s), w(truth_s)], [("w", 0), ("f", 0)], xlabel=xlabel))
+                                   _present(imu_s, truth_s, f=w), [("w", 0), ("f", 0)], xlabel=xlabel))
         if acip is not None:
             acip50 = thin(acip, 50.0)
             acip_s = Series("ACIP, thinned 50 Hz", acip50.t, acip50.w_body, acip50.f_body,
                             dict(color="tab:orange", lw=0.7))
             out.append(figure_channels(outdir / "fig5.png", "Fig. 5  ACIP data, first roll reversal",
-                                       [w(acip_s), w(truth_s)], [("w", 0), ("f", 0)], xlabel=xlabel))
+                                       _present(acip_s, truth_s, f=w), [("w", 0), ("f", 0)], xlabel=xlabel))
             d = difference(strapdown, acip, window=plan.window)
             diff_s = Series("IMU − ACIP", d.t, d.dw, d.df, dict(color="tab:red", lw=0.7))
             out.append(figure_channels(
@@ -301,7 +321,7 @@ def paper_figures(results: str | Path, outdir: str | Path, gap_s: tuple[float, f
     if plan.quiet is not None:
         q = lambda s: _window(s, *plan.quiet)  # noqa: E731
         out.append(figure_channels(outdir / "fig7.png", "Fig. 7  Quantization in quiescent flight",
-                                   [q(imu_s), q(truth_s)], [("w", 2), ("f", 0)], xlabel=xlabel))
+                                   _present(imu_s, truth_s, f=q), [("w", 2), ("f", 0)], xlabel=xlabel))
     if plan.gap is not None:
         # Fig. 8: the same unit with and without the gap, everything else equal
         g0, g1 = plan.gap
