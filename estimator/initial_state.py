@@ -315,10 +315,10 @@ def load_initial_state(path) -> tuple[InitialState, dict]:
     try:
         state = InitialState(t=float(data["t"]), r_m50=np.asarray(data["r_m50"], float),
                              v_m50=np.asarray(data["v_m50"], float))
-    except (TypeError, ValueError):
-        raise InputError(f"{path}: t, r_m50, v_m50 must be numbers (3 each for r_m50, v_m50)") from None
     except InputError as exc:
         raise InputError(f"{path}: {exc}") from None
+    except (TypeError, ValueError):
+        raise InputError(f"{path}: t, r_m50, v_m50 must be numbers (3 each for r_m50, v_m50)") from None
     return state, sig
 
 

@@ -282,7 +282,7 @@ def _check_finite(path, table, names, rows=None):
         if bad.any():
             i = _first(bad)
             raise InputError(f"{path}: row {table['_line'][i]}: {_header(table, name)}: "
-                             f"not a finite number ({table[name][i]!r})")
+                             f"not a finite number ({float(table[name][i])!r})")
 
 
 def _header(table, name):
@@ -298,7 +298,7 @@ def _check_time(path, table):
     if bad.any():
         i = _first(bad) + 1
         raise InputError(f"{path}: row {table['_line'][i]}: {_header(table, 't')}: does not increase "
-                         f"({t[i]!r} s after {t[i - 1]!r} s)")
+                         f"({float(t[i])!r} s after {float(t[i - 1])!r} s)")
 
 
 def _check_quaternion(path, table, rows=None):
@@ -391,7 +391,7 @@ def import_tables(manifest_path) -> Imported:
         bad = ~np.isin(tb["kind"], list(MEASUREMENT_UNITS))
         if bad.any():
             i = _first(bad)
-            raise InputError(f"{path}: row {tb['_line'][i]}: kind: {tb['kind'][i]!r} is not one of "
+            raise InputError(f"{path}: row {tb['_line'][i]}: kind: {str(tb['kind'][i])!r} is not one of "
                              f"{', '.join(MEASUREMENT_UNITS)}")
         bad = tb["sigma"] <= 0.0
         if bad.any():
@@ -399,8 +399,8 @@ def import_tables(manifest_path) -> Imported:
         bad = np.diff(tb["t"]) < 0.0
         if bad.any():
             i = _first(bad) + 1
-            raise InputError(f"{path}: row {tb['_line'][i]}: {_header(tb, 't')}: goes back ({tb['t'][i]!r} s after "
-                             f"{tb['t'][i - 1]!r} s; rows of one time may repeat, never decrease)")
+            raise InputError(f"{path}: row {tb['_line'][i]}: {_header(tb, 't')}: goes back ({float(tb['t'][i])!r} s after "
+                             f"{float(tb['t'][i - 1])!r} s; rows of one time may repeat, never decrease)")
         tracking = Tracking(t=tb["t"], station=tb["station"], kind=tb["kind"], value=tb["value"],
                             sigma=tb["sigma"], stations=Stations(name=st["name"], lat=st["lat"],
                                                                  lon=st["lon"], alt=st["alt"]))

@@ -198,6 +198,8 @@ def cmd_estimate(args) -> int:
                                                   args.initial_state, args.fit_window)
         est = estimate(strapdown, tracking, initial, frames, options)
     except InputError as exc:
+        if args.initial_state is not None and str(exc).startswith(str(args.initial_state)):
+            raise
         blame = args.tracking if (args.tracking and str(exc).startswith("tracking")) else source
         raise InputError(f"{blame}: {exc}") from None
     elapsed = time.perf_counter() - start
