@@ -196,16 +196,18 @@ def cmd_estimate(args) -> int:
     try:
         initial, options, initial_record = choose(strapdown, tracking, frames, options, initial,
                                                   args.initial_state, args.fit_window)
+        fitted = time.perf_counter()
         est = estimate(strapdown, tracking, initial, frames, options)
     except InputError as exc:
         if args.initial_state is not None and str(exc).startswith(str(args.initial_state)):
             raise
         blame = args.tracking if (args.tracking and str(exc).startswith("tracking")) else source
         raise InputError(f"{blame}: {exc}") from None
-    elapsed = time.perf_counter() - start
+    elapsed = time.perf_counter() - fitted
     from sim.score import residual_counts
     summary = {"file": str(source), "formulation": est.formulation, "iterations": est.iterations,
-               "converged": est.converged, "timing": {"estimate_s": round(elapsed, 3)},
+               "converged": est.converged,
+               "timing": {"initial_state_s": round(fitted - start, 3), "estimate_s": round(elapsed, 3)},
                "residuals": residual_counts(est.residuals), "initial_state": initial_record,
                "output": str(output)}
     with open_h5(source) as f:
