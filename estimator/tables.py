@@ -273,14 +273,18 @@ def _first(mask) -> int:
     return int(np.flatnonzero(mask)[0])
 
 
+def _first_bad(bad, rows=None) -> int | None:
+    """Index of the first True of ``bad`` (among ``rows`` when given), else None."""
+    if rows is not None:
+        bad = bad & rows
+    return _first(bad) if bad.any() else None
+
+
 def _check_finite(path, table, names, rows=None):
     """Every value of ``names`` finite (only on ``rows`` when given)."""
     for name in names:
-        bad = ~np.isfinite(table[name])
-        if rows is not None:
-            bad &= rows
-        if bad.any():
-            i = _first(bad)
+        i = _first_bad(~np.isfinite(table[name]), rows)
+        if i is not None:
             raise InputError(f"{path}: row {table['_line'][i]}: {_header(table, name)}: "
                              f"not a finite number ({float(table[name][i])!r})")
 
@@ -303,11 +307,8 @@ def _check_time(path, table):
 
 def _check_quaternion(path, table, rows=None):
     q = np.stack([table[c] for c in ("qw", "qx", "qy", "qz")], axis=1)
-    bad = np.abs(np.linalg.norm(q, axis=1) - 1.0) > QUATERNION_TOLERANCE
-    if rows is not None:
-        bad &= rows
-    if bad.any():
-        i = _first(bad)
+    i = _first_bad(np.abs(np.linalg.norm(q, axis=1) - 1.0) > QUATERNION_TOLERANCE, rows)
+    if i is not None:
         raise InputError(f"{path}: row {table['_line'][i]}: qw, qx, qy, qz: not a unit quaternion "
                          f"(norm {np.linalg.norm(q[i]):.9g}, tolerance {QUATERNION_TOLERANCE:g})")
     return q
