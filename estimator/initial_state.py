@@ -117,7 +117,13 @@ def coarse_state(tracking: Tracking, frames, span_s: float = COARSE_SPAN_S) -> t
     r_e = np.array([pymap3d.aer2ecef(d["azimuth"], d["elevation"], d["range"], lat, lon, alt,
                                      ell=WGS84, deg=False) for _, d in pts])
     r_m = frames.ecef_to_m50(tt, r_e)
-    c = np.polyfit(tt - t_f, r_m, 2)
+    keep = np.ones(len(tt), bool)
+    for _ in range(2):                   # a wild point (an outlier row) left out, then refitted
+        c = np.polyfit(tt[keep] - t_f, r_m[keep], 2)
+        miss = np.linalg.norm(r_m - np.polynomial.polynomial.polyval(tt - t_f, c[::-1]).T, axis=1)
+        keep = miss <= max(5.0 * float(np.median(miss)), 1e-9)
+        if keep.sum() < 3:
+            break
     return float(t_f), c[2], c[1]
 
 

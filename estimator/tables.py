@@ -331,6 +331,7 @@ class Imported:
     tracking: Tracking | None
     strapdown: StrapdownData | None
     initial: InitialState | None
+    sources: list[Path]
 
     def to_h5(self, f) -> None:
         f.attrs["epoch_utc"] = self.epoch_utc
@@ -345,9 +346,11 @@ def import_tables(manifest_path) -> Imported:
     manifest_path = Path(manifest_path)
     m = read_manifest(manifest_path)
     folder = manifest_path.parent
+    sources = []
 
     def table(field, rel, schema):
         path = folder / rel
+        sources.append(path)
         if not path.is_file():
             raise InputError(f"{manifest_path}: {field}: {path} is not a file")
         return path, read_table(path, schema)
@@ -422,7 +425,7 @@ def import_tables(manifest_path) -> Imported:
     if m.initial_state is not None:
         s = m.initial_state
         initial = InitialState(t=s.t, r_m50=np.asarray(s.r_m50, float), v_m50=np.asarray(s.v_m50, float))
-    return Imported(m.epoch_utc, m.dut1_s, imu, acip, tracking, strapdown, initial)
+    return Imported(m.epoch_utc, m.dut1_s, imu, acip, tracking, strapdown, initial, sources)
 
 
 # ------------------------------------------------------------------ export

@@ -252,6 +252,7 @@ def cmd_import(args) -> int:
     from estimator.tables import import_tables
     _output(args.output, args.manifest)
     records = import_tables(args.manifest)
+    _output(args.output, args.manifest, *records.sources)
     with atomic_h5(args.output) as f:
         records.to_h5(f)
         f.attrs["source"] = str(args.manifest)

@@ -96,7 +96,9 @@ def test_without_truth_the_error_figure_says_so(results, tmp_path):
         del f["truth"]
     paths = make_figures(flight, tmp_path / "out")
     names = _formulations(flight)
-    assert [p.name for p in paths] == [f"{s}_{n}.png" for n in names for s in ("bet_errors", "residuals")]
+    # issue 18: everything that does not need /truth — Figs. 3–8 from the platform data, then the estimate's
+    assert [p.name for p in paths] == [f"fig{i}.png" for i in range(3, 9)] + \
+        [f"{s}_{n}.png" for n in names for s in ("bet_errors", "residuals")]
     assert all(matplotlib.image.imread(p).shape[0] > 300 for p in paths)
     with h5py.File(flight, "r") as f:
         est = Estimate.from_h5(f, names[0])
