@@ -1018,7 +1018,9 @@ RUN_ROWS = (
 
 def _run_tables(summary: dict) -> str:
     sd = summary.get("strapdown") or {}
-    html = ['<h2>Key numbers</h2>',
+    html = ['<h2>Key numbers</h2>']
+    if sd or "formulation" not in summary:           # bet estimate without /truth: no strapdown score
+        html += [
             '<table class="keys" id="strapdown-table"><caption>Derived strapdown data against truth '
             '(3-axis magnitude of the error vector, over the entry)</caption>',
             '<tr><th>quantity</th><th>unit</th><th>rms</th><th>max</th></tr>',
@@ -1029,8 +1031,9 @@ def _run_tables(summary: dict) -> str:
             f'<tr><td>samples (in gaps)</td><td>1</td>{_cell("strapdown.samples", sd.get("samples"))}'
             f'{_cell("strapdown.samples_in_gap", sd.get("samples_in_gap"))}</tr>',
             '</table>']
-    if "bet" in summary:
+    if "formulation" in summary:
         conv = summary.get("converged")
+    if "bet" in summary:
         html += [f'<table class="keys" id="estimate-table"><caption>Estimate, formulation '
                  f'<b>{_esc(summary.get("formulation"))}</b>, against truth (3-axis; tracked arc = first to '
                  f'last accepted radar sample)</caption>',
@@ -1044,6 +1047,12 @@ def _run_tables(summary: dict) -> str:
                 cells += _cell(f"{name}.{tracked}", block.get(tracked)) if tracked else '<td class="na">–</td>'
             html.append(f"<tr><td>{_esc(label)}</td><td>{_esc(unit)}</td>{cells}</tr>")
         html.append("</table>")
+    if "formulation" in summary:
+        if "bet" not in summary:
+            html.append(f'<p class="note">Estimate, formulation <b>{_esc(summary.get("formulation"))}</b>: '
+                        'no /truth in the file, so no error against truth (flight data); the figures show '
+                        'the formal σ and the residuals.</p>')
+        init = summary.get("initial_state") or {}
         res = summary.get("residuals") or {}
         rejected = ", ".join(f"{k} {v}" for k, v in (res.get("rejected") or {}).items()) or "none"
         html += ['<table class="keys" id="run-table"><caption>Iterations and tracking</caption>',
@@ -1053,6 +1062,7 @@ def _run_tables(summary: dict) -> str:
                  f'{_fmt(res.get("accepted"))} / {_fmt(res.get("offered"))}</td></tr>',
                  f'<tr><td>rejected</td><td>{_esc(rejected)}</td></tr>',
                  f'<tr><td>unit selection</td><td>{_esc(summary.get("selection"))}</td></tr>',
+                 f'<tr><td>initial state</td><td>{_esc(init.get("source", "–"))}</td></tr>',
                  '</table>']
         terms = summary.get("terms") or {}
         if terms:
