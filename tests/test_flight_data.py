@@ -204,6 +204,14 @@ def test_a_bad_initial_state_file_is_one_line(text, needle, flight, tmp_path, ca
     assert not (tmp_path / "b.h5").exists()
 
 
+@pytest.mark.parametrize("window", ["nan", "-5", "0"])
+def test_a_bad_fit_window_is_one_line(window, flight, tmp_path, capsys):
+    d = flight["dir"]
+    _fails(capsys, ["estimate", d / "strapdown.h5", "--tracking", d / "sensors.h5", "--fit-window", window,
+                    "-o", tmp_path / "b.h5"], "--fit-window: ", "expected a positive number of seconds")
+    assert not (tmp_path / "b.h5").exists()
+
+
 # ------------------------------------------------------------------ 2./3. import and export
 
 @pytest.fixture(scope="module")
