@@ -1368,6 +1368,10 @@ def _build_report(results: Path, out: Path) -> Path:
             raise InputError(f"{results}: not a results file of bet run, bet montecarlo or bet sweep "
                              f"(no /truth, /imu, /strapdown or /estimate)")
         figures = make_figures(results, out)
+        if "truth" not in groups:
+            notes.append("No /truth in this file (flight data): the figures show the data without a "
+                         "truth overlay and the BET's 3σ instead of its errors; where a caption names "
+                         "the truth, it is not drawn.")
         data = redundancy_data(results)
         if data is not None and len(data["units"]) >= 2:
             figures.append(save_figure(redundancy_figure(data, epoch), out / "imu_redundancy.png"))

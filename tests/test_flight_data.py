@@ -416,4 +416,4 @@ def test_figures_and_report_without_truth(flight, step_bet, exported, tmp_path, 
     index = Path(_ok(capsys, ["report", tmp_path / "bet.h5", "-o", tmp_path / "rep"]).strip())
     html = index.read_text()
     assert "imu_redundancy.png" in html and "fig3.png" in html and "residuals_hybrid.png" in html
-    assert "no /truth in the file" in html and "fit to tracking" in html and "strapdown-table" not in html
+    assert "No /truth in this file (flight data)" in html and "no /truth in the file" in html and "fit to tracking" in html and "strapdown-table" not in html
