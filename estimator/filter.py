@@ -348,7 +348,7 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
                                     max_step_s=options.transition_step_s,
                                     gravity_degree=options.gravity_degree, unit_index=unit_index)
         Fs = _full_transitions(Phi_nn, Phi_ne, layout)
-        y_pre, H = _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames,
+        y_pre, H = linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames,
                                    layout)
         x0 = np.zeros(n)
         full0 = np.concatenate([r_prior - r0, v_prior - v0, (R_prior * R0.inv()).as_rotvec(),
@@ -421,7 +421,7 @@ def _process_noise(t_epoch: np.ndarray, layout: StateLayout, options: EstimatorO
     return Q
 
 
-def _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames, layout):
+def linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames, layout):
     """Pre-fit residuals y = z − h(nominal) − b̂ and H rows (R, n) on the active states.
 
     The nominal is carried from its sample to the exact measurement time by a 2nd-order

@@ -152,7 +152,7 @@ def fit_to_tracking(strapdown: StrapdownData, tracking: Tracking, frames, option
     :func:`coarse_state` carried back (a test starts it 10 km and 10 m/s off)."""
     from scipy.optimize import least_squares
 
-    from estimator.filter import (ARCSEC, EstimatorOptions, _linearize_rows, build_layout,
+    from estimator.filter import (ARCSEC, EstimatorOptions, linearize_rows, build_layout,
                                   formulation_inputs)
     from estimator.filter import check_tracking
     from estimator.records import check_time_series
@@ -204,7 +204,7 @@ def fit_to_tracking(strapdown: StrapdownData, tracking: Tracking, frames, option
             x = x_ref + p
             nominal = integrate(ts, w_x, f_x, x[:3], x[3:], q0, frames, C_m50_platform=C_mp,
                                 gravity_degree=options.gravity_degree)
-            y, H = _linearize_rows(nominal, j, dt_row, kinds, stations, z, no_bias, geometry, frames, layout)
+            y, H = linearize_rows(nominal, j, dt_row, kinds, stations, z, no_bias, geometry, frames, layout)
             cache.clear()
             cache[key] = (nominal, y, H)
         return cache[key]
