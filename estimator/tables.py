@@ -65,9 +65,11 @@ SCHEMAS = {
                  Column("alt", "length")],
     "strapdown": [Column("t", "time"), *_cols(("wx", "wy", "wz"), "rate"), *_cols(("fx", "fy", "fz"), "accel"),
                   Column("in_gap", None, "bool"), Column("unit", None, "int"),
-                  *_cols(("qw", "qx", "qy", "qz"), None, required=False)],
+                  *_cols(("qw", "qx", "qy", "qz"), None, required=False),
+                  Column("attitude_noise_gain", None, required=False)],
 }
-"""The columns of each table (``qw…qz`` of strapdown: q_platform_body, optional)."""
+"""The columns of each table (``qw…qz`` of strapdown: q_platform_body, optional; so is its
+``attitude_noise_gain``)."""
 
 
 # ------------------------------------------------------------------ the manifest
@@ -417,10 +419,13 @@ def import_tables(manifest_path) -> Imported:
         if "qw" in tb:
             _check_finite(path, tb, ["qw", "qx", "qy", "qz"])
             q = _check_quaternion(path, tb)
+        if "attitude_noise_gain" in tb:
+            _check_finite(path, tb, ["attitude_noise_gain"])
         C = None if m.strapdown.refsmmat is None else np.asarray(m.strapdown.refsmmat, float)
         strapdown = StrapdownData(t=tb["t"], w_body=_vec(tb, ("wx", "wy", "wz")),
                                   f_body=_vec(tb, ("fx", "fy", "fz")), in_gap=tb["in_gap"],
-                                  unit=tb["unit"], q_platform_body=q, C_platform_m50=C)
+                                  unit=tb["unit"], q_platform_body=q, C_platform_m50=C,
+                                  attitude_noise_gain=tb.get("attitude_noise_gain"))
     initial = None
     if m.initial_state is not None:
         s = m.initial_state
@@ -510,6 +515,9 @@ def export_tables(h5_path, outdir) -> Path:
             if strapdown.q_platform_body is not None:
                 header += ["qw", "qx", "qy", "qz"]
                 cols += list(strapdown.q_platform_body.T)
+            if strapdown.attitude_noise_gain is not None:
+                header.append("attitude_noise_gain")
+                cols.append(strapdown.attitude_noise_gain)
             _write_csv(tmp / "strapdown.csv", header, cols)
             manifest["strapdown"] = {"table": "strapdown.csv"}
             if strapdown.C_platform_m50 is not None:
