@@ -176,13 +176,16 @@ class EstimatorOptions(BaseModel):
 SENSOR_DEFAULTS = {
     "prior_attitude_arcsec": 36.0, "prior_gyro_bias_deg_h": 0.022, "prior_accel_bias_ug": 10.0,
     "prior_accel_scale_ppm": 100.0, "prior_gyro_g_sensitive_deg_h_g": 0.025,
-    "prior_gyro_g2_sensitive_deg_h_g2": 0.025, "prior_range_bias_m": 10.0, "accel_noise_ug": 5.0,
+    "prior_gyro_g2_sensitive_deg_h_g2": 0.025, "prior_range_bias_m": 5.0, "accel_noise_ug": 5.0,
     "gyro_random_drift_deg_rt_h": 0.0, "velocity_quantum_mps": 0.01, "downlist_interval_s": 1.0,
-    "resolver_sigma_arcsec": 13.3, "navbase_pitch_deg": 10.6, "station_survey_sigma_m": 0.0,
-    "clock_offset_sigma_ms": 0.0, "angle_bias_sigma_mrad": 0.0, "surface_refractivity_n": 315.0,
-    "light_time": "model", "troposphere": "model", "refractivity_scale_height_m": 7350.0,
-    "troposphere_scale_sigma": 0.1}
-"""Table 1 (calibrated) values of the sensor fields, for flight data with no better knowledge."""
+    "resolver_sigma_arcsec": math.hypot(20.0 / math.sqrt(12.0), 12.0), "navbase_pitch_deg": 10.6,
+    "station_survey_sigma_m": 0.0, "clock_offset_sigma_ms": 0.0, "angle_bias_sigma_mrad": 0.0,
+    "surface_refractivity_n": 315.0, "light_time": "model", "troposphere": "model",
+    "refractivity_scale_height_m": 7350.0, "troposphere_scale_sigma": 0.1}
+"""Table 1 (calibrated) values of the sensor fields, for flight data with no better knowledge
+(resolvers: 20″ quantization and 12″ noise per gimbal; range bias: the tracking section's
+default σ; the station states off; light time and troposphere modelled, ITU-R P.453's mean
+surface refractivity and scale height)."""
 
 
 def options_from(fields: dict) -> EstimatorOptions:
@@ -311,6 +314,14 @@ def _check_inputs(strapdown: StrapdownData, tracking: Tracking, initial: Initial
     check_time_series("strapdown", strapdown, ("w_body", "f_body"))
     if strapdown.q_platform_body is not None:
         check_time_series("strapdown", strapdown, ("q_platform_body",))
+    check_tracking(tracking)
+    if abs(initial.t - strapdown.t[0]) > 1e-6:
+        raise InputError(f"initial_state: t = {initial.t:.6f} s is not the first strapdown time "
+                         f"{strapdown.t[0]:.6f} s")
+
+
+def check_tracking(tracking: Tracking) -> None:
+    """Tracking rows the estimator can use: some, finite, σ > 0, every station listed."""
     if tracking is None or len(tracking.t) == 0:
         raise InputError("tracking: no measurements (the estimator needs /tracking)")
     for name in ("t", "value", "sigma"):
@@ -329,9 +340,6 @@ def _check_inputs(strapdown: StrapdownData, tracking: Tracking, initial: Initial
         i = int(np.flatnonzero(bad)[0])
         raise InputError(f"tracking: station {st[i]} at row {i} is not in /tracking/stations "
                          f"({n_st} stations)")
-    if abs(initial.t - strapdown.t[0]) > 1e-6:
-        raise InputError(f"initial_state: t = {initial.t:.6f} s is not the first strapdown time "
-                         f"{strapdown.t[0]:.6f} s")
 
 
 # ------------------------------------------------------------------------- the estimator
@@ -426,8 +434,8 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
         nom, C_mps = state
         Phi_nn, Phi_ne = transition(nom, C_mps, epoch_index, frames, max_step_s=options.transition_step_s,
                                     gravity_degree=options.gravity_degree, unit_index=unit_index)
-        y, H = _linearize_rows(nom, j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout,
-                               modifiers)
+        y, H = linearize_rows(nom, j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout,
+                              modifiers)
         return _full_transitions(Phi_nn, Phi_ne, layout), y, H
 
     def prior_offset(point: InitialPoint) -> np.ndarray:
@@ -437,8 +445,8 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
         return full0[layout.full_index]
 
     def residuals_at(state, point: InitialPoint) -> np.ndarray:
-        return _linearize_rows(state[0], j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout,
-                               modifiers)[0]
+        return linearize_rows(state[0], j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout,
+                              modifiers)[0]
 
     def moved(point: InitialPoint, dx: np.ndarray) -> InitialPoint:
         full = np.zeros(layout.full_n)
@@ -555,13 +563,13 @@ class RowModel:
                    np.full(n, options.refractivity_scale_height_m))
 
 
-def _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames, layout,
-                    modifiers: RowModel):
+def linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames, layout,
+                   modifiers: RowModel | None = None):
     """Pre-fit residuals y = z − h(nominal) − b̂ and H rows (R, n) on the active states.
 
     The nominal is carried from its sample to the exact measurement time by a 2nd-order
     Taylor step (|Δt| ≤ half a sample), and δr(t_m) = δr + Δt·δv. h(x) is the geometry
-    with the modifiers of ``modifiers``; the Jacobian is the geometric one."""
+    with the modifiers of ``modifiers`` (None: none); the Jacobian is the geometric one."""
     r = nominal.r[j]
     v = nominal.v[j]
     a = nominal.a_sf[j] + gravitation_m50(r, frames)
@@ -570,6 +578,8 @@ def _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, fram
     v_m = v + a * d
     t_m = nominal.t[j] + dt_row
     h, H6 = meas.predict_m50(kinds, stations, t_m, r_m, v_m, geometry, frames, jacobian=True)
+    if modifiers is None:           # the bare geometry
+        modifiers = RowModel(False, False, np.zeros(0), np.zeros(0), np.zeros(0))
     if modifiers.light_time:
         h = light_time.predict(kinds, stations, t_m, r_m, v_m, a, geometry, frames)
     r_e, v_e = frames.m50_to_ecef(t_m, r_m, v_m)
@@ -673,7 +683,8 @@ def read_inputs(path, tracking_path=None):
     """Everything :func:`estimate` needs from result or flight files.
 
     ``path`` holds ``/strapdown`` (or ``/imu/N``, then preprocessed with the default
-    options), ``/initial_state`` and the root attribute ``epoch_utc`` (``dut1_s``
+    options), optionally ``/initial_state`` (None when absent: see
+    :mod:`estimator.initial_state`) and the root attribute ``epoch_utc`` (``dut1_s``
     optional); ``/tracking`` comes from ``tracking_path`` if given, else from ``path``.
     Returns (strapdown, tracking, initial, frames)."""
     from estimator.h5store import open_h5
@@ -690,7 +701,7 @@ def read_inputs(path, tracking_path=None):
             strapdown = preprocess([PlatformData.from_h5(f, u) for u in PlatformData.units_in(f)]).strapdown
         else:
             raise InputError(f"{path}: no /strapdown and no /imu/N groups")
-        initial = InitialState.from_h5(f)
+        initial = InitialState.from_h5(f) if "initial_state" in f else None
         if tracking_path is None:
             tracking = Tracking.from_h5(f)
     if tracking_path is not None:
