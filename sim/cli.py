@@ -33,6 +33,8 @@ def _default_output(args, scenario, suffix: str = "") -> Path:
 def _output(output, *inputs, flag: str = "-o", directory: bool = False) -> Path:
     """The checked output location (before any work): never an input, writable (h5store.check_output)."""
     from estimator.h5store import check_output
+    from sim.output_safety import refuse_special_file
+    refuse_special_file(Path(output), flag)
     return check_output(output, inputs, flag=flag, directory=directory)
 
 
@@ -339,10 +341,11 @@ def cmd_sweep(args) -> int:
     scenario = _scenario(args)
     if args.param:
         key, values = parse_param(args.param)
-        runs, formulations = args.n or 1, None
+        runs, formulations = (1 if args.n is None else args.n), None
     elif scenario.sweep is not None:
         key, values = scenario.sweep.param, scenario.sweep.values
-        runs, formulations = args.n or scenario.sweep.runs, scenario.sweep.formulations
+        runs = scenario.sweep.runs if args.n is None else args.n
+        formulations = scenario.sweep.formulations
     else:
         raise InputError("--param: required (the scenario has no sweep section)")
     output = _output(args.output or _default_output(args, scenario, "_sweep"), args.scenario)
@@ -382,7 +385,7 @@ def cmd_report(args) -> int:
     from sim.report import make_report
     if args.outdir is not None:
         _output(args.outdir, args.results, flag="-o", directory=True)
-    print(make_report(args.results, args.outdir))
+    print(make_report(args.results, args.outdir, force=args.force))
     return 0
 
 
@@ -429,7 +432,8 @@ def build_parser() -> argparse.ArgumentParser:
     from typing import get_args
 
     from estimator.preprocess import PreprocessOptions
-    parser = argparse.ArgumentParser(prog="bet", description=__doc__.splitlines()[0])
+    from sim.error_line import OneLineParser
+    parser = OneLineParser(prog="bet", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -530,6 +534,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("report", help="figures and an index.html a reviewer opens (single run, Monte Carlo or sweep file)")
     p.add_argument("results", type=Path, help="results HDF5 file (bet run, bet montecarlo or bet sweep)")
     p.add_argument("-o", "--outdir", type=Path, default=None, help="output folder (default results/report/<file stem>)")
+    p.add_argument("--force", action="store_true",
+                   help="write into a folder that holds other files (they are kept)")
     p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("figures", help="PNG figures of a results file: Figs. 3–8 and the BET errors/residuals (bet run), or the Monte Carlo envelopes and NEES")
@@ -545,6 +551,8 @@ def _terminate(signum, frame):
     place) and raise KeyboardInterrupt — at once, or, while an HDF5 file is being written,
     when that write ends (raised inside h5py's code it could surface as another error)."""
     from estimator import h5store
+    if h5store.interrupted:            # a second signal while the first one is handled
+        return
     h5store.interrupted = True
     if h5store.writing:
         return
@@ -576,6 +584,7 @@ def main(argv: list[str] | None = None) -> int:
                 previous[sig] = current
     source = getattr(args, "sensors", None) or getattr(args, "file", None) or getattr(args, "results", None)
     h5store.interrupted = False
+    interrupted = False
     try:
         lines: list[str] = []
         with warnings.catch_warnings():
@@ -587,21 +596,23 @@ def main(argv: list[str] | None = None) -> int:
             print(line, file=sys.stderr)
         return code
     except InputError as exc:
-        message = str(exc)
-        source = getattr(args, "scenario", None)
-        named = [str(getattr(args, a)) for a in ("scenario", "truth", "sensors", "file", "tracking",
-                                                  "results", "output", "outdir") if getattr(args, a, None)]
-        if source is not None and not any(message.startswith(n) for n in named):
-            message = f"{source}: {message}"
-        print(f"bet: error: {' '.join(message.split())}", file=sys.stderr)
+        from sim.error_line import input_error_line
+        print(input_error_line(str(exc), args), file=sys.stderr)
+        return 2
+    except OSError as exc:                            # disk full, file size limit, …
+        from sim.error_line import os_error_line
+        print(os_error_line(exc, args), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        interrupted = True
         print("bet: interrupted", file=sys.stderr)
         return 130
     finally:
         h5store.interrupted = False
         for sig, handler in previous.items():
-            signal.signal(sig, handler)
+            # after an interrupt of the command itself, a second Ctrl-C / SIGTERM during
+            # the shutdown (dask's cluster, atexit) is ignored: the exit status stays 130
+            signal.signal(sig, signal.SIG_IGN if interrupted and argv is None else handler)
 
 
 if __name__ == "__main__":

@@ -106,7 +106,9 @@ def simulate_run(scenario_yaml: str, k: int, truth=None, key: str | None = None,
     result = execute(scenario, truth)
     est = result.estimate
     if est is None:
-        raise InputError("montecarlo: the scenario has no tracking, so there is no estimate to score")
+        raise InputError("no tracking measurement in this run (no station sees the vehicle above its "
+                         "elevation mask after sensors.tracking.start_s, or there is no station), "
+                         "so there is no estimate to score")
     on_grid = np.abs(est.t - np.round(est.t)) < 1e-6          # the common 1 Hz epochs
     t = est.t[on_grid]
     record = {"key": key if key is not None else str(k), "k": k, "seed": scenario.seed, "t": t}
@@ -142,18 +144,15 @@ def _write_record(g: h5py.Group, record: dict) -> None:
 
 
 def _read_record(g: h5py.Group, where: str) -> dict:
+    from sim.runfiles import validate_record
     try:
         record = {"key": str(g.attrs["key"]), "k": int(g.attrs["k"]), "seed": int(g.attrs["seed"]),
                   "summary_json": str(g.attrs["summary_json"]), "timing_json": str(g.attrs["timing_json"])}
         for name in RUN_FIELDS:
             record[name] = g[name][()]
-    except (KeyError, OSError, ValueError) as exc:
+    except (KeyError, OSError, ValueError, TypeError, AttributeError) as exc:
         raise InputError(f"{where}: damaged run record ({exc.__class__.__name__}: {exc})") from None
-    n = len(record["t"])
-    for name in RUN_FIELDS[1:]:
-        if len(record[name]) != n:
-            raise InputError(f"{where}: damaged run record ({name} has {len(record[name])} rows, t has {n})")
-    return record
+    return validate_record(record, where)
 
 
 class RunStore:
@@ -168,13 +167,18 @@ class RunStore:
         self.dir = self.output.with_name(self.output.name + ".runs")
         self.identity, self.fmt, self.root = identity, fmt, root
         self.done: dict[str, dict] = {}
+        from sim.runfiles import check_runs_dir, read_manifest
         if force:
             with contextlib.suppress(FileNotFoundError):
-                shutil.rmtree(self.dir)
+                if self.dir.is_dir() and not self.dir.is_symlink():
+                    shutil.rmtree(self.dir)
+                else:
+                    self.dir.unlink()
+        check_runs_dir(self.dir)
         if self.output.exists() and not force:
             self._load_output()
         manifest = self.dir / "identity.yaml"
-        if manifest.exists() and manifest.read_text() != identity:
+        if read_manifest(manifest) not in (None, identity):
             raise InputError(f"{self.dir}: holds runs of another scenario, seed or overrides "
                              f"(use --force to discard them)")
         for stale in self.dir.glob("*.tmp"):          # a killed writer's leftovers
@@ -198,10 +202,12 @@ class RunStore:
             if f.attrs.get("format") != self.fmt:
                 raise InputError(f"{self.output}: exists and is not a {self.fmt} results file "
                                  f"(not overwritten; use --force to replace it)")
-            if str(f.attrs.get("scenario_yaml")) != self.identity:
+            if str(f.attrs.get("identity_yaml", f.attrs.get("scenario_yaml"))) != self.identity:
                 raise InputError(f"{self.output}: holds results of another scenario, seed or "
                                  f"overrides (not overwritten; use --force to replace it)")
             groups = []
+            if not isinstance(f.get(self.root), h5py.Group):
+                raise InputError(f"{self.output}: damaged results file (no group /{self.root})")
             f[self.root].visititems(lambda name, obj: groups.append(obj)
                                     if isinstance(obj, h5py.Group) and "key" in obj.attrs else None)
             for g in groups:
@@ -228,6 +234,7 @@ class RunStore:
         with atomic_h5(self.output) as f:
             stamp(f, scenario)
             f.attrs["format"] = self.fmt
+            f.attrs["identity_yaml"] = self.identity
             for key in keys:
                 _write_record(f.require_group(f"{self.root}/{key}"), self.done[key])
             write_rest(f)
@@ -285,22 +292,6 @@ def statistics(records: list[dict]) -> dict:
 
 # ------------------------------------------------------------------------- the engine
 
-def connect(workers: int | None, scheduler: str | None):
-    """A dask Client: a LocalCluster of ``workers`` processes, or the given scheduler
-    (InputError within 10 s if unreachable)."""
-    import logging
-
-    from dask.distributed import Client, LocalCluster
-    if scheduler:
-        try:
-            return Client(scheduler, timeout="10s"), None
-        except (OSError, TimeoutError) as exc:
-            raise InputError(f"--scheduler {scheduler}: cannot connect ({exc.__class__.__name__})") from None
-    cluster = LocalCluster(n_workers=workers or 2, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
-    return Client(cluster), cluster
-
-
 def run_tasks(tasks: list[dict], store: RunStore, *, workers, scheduler, progress: bool,
               clock: dict, base=None) -> None:
     """Run the tasks not yet in ``store`` on dask; commit each as it finishes.
@@ -309,6 +300,8 @@ def run_tasks(tasks: list[dict], store: RunStore, *, workers, scheduler, progres
     truth of ``base`` (flown once here and scattered to the workers), else each task flies."""
     from dask.distributed import as_completed
     from tqdm import tqdm
+
+    from sim.cluster import connect, task_failure
     todo = [t for t in tasks if t["key"] not in store.done]
     clock["resumed_runs"] = len(tasks) - len(todo)
     if not todo:
@@ -327,8 +320,13 @@ def run_tasks(tasks: list[dict], store: RunStore, *, workers, scheduler, progres
                    for t in todo]
         with tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc="runs", unit="run",
                   disable=not progress, dynamic_ncols=True) as bar:
+            labels = {f.key: t.get("label", f"run {t['k']}") for f, t in zip(futures, todo)}
             for future in as_completed(futures):
-                store.commit(future.result())
+                try:
+                    record = future.result()
+                except Exception as exc:              # a run failed on its worker
+                    raise task_failure(labels[future.key], exc) from None
+                store.commit(record)
                 bar.update(1)
     finally:
         client.close()
@@ -345,14 +343,27 @@ def per_run_timing(records: list[dict]) -> dict:
 def montecarlo(scenario, n: int, output: Path, *, workers: int | None = None,
                scheduler: str | None = None, force: bool = False, progress: bool = True) -> dict:
     """N runs of ``scenario`` (module docstring); returns the statistics JSON (with timing)."""
-    if n < 1:
-        raise InputError(f"-n {n}: the number of runs must be at least 1")
+    from sim.output_safety import OutputLock
+    from sim.cluster import check_engine
+    from sim.runfiles import check_run_count
+    check_run_count(n, f"-n {n}")
+    check_engine(workers, scheduler)
+    with OutputLock(output):
+        return _montecarlo(scenario, n, Path(output), workers, scheduler, force, progress)
+
+
+def _montecarlo(scenario, n, output, workers, scheduler, force, progress) -> dict:
+    from sim.runfiles import check_seeds, refuse_dropped_runs
     start = time.perf_counter()
     identity = scenario.to_yaml()
     store = RunStore(output, identity, force)
     keys = [str(k) for k in range(n)]
+    check_seeds(store.done, lambda key: run_seed(scenario.seed, int(key)) if key.isdigit() else None,
+                output)
+    refuse_dropped_runs(store.done, keys, output, force)
     shared = not scenario.montecarlo.disperse
-    tasks = [{"key": key, "yaml": identity, "k": k, "as_is": False, "share": shared}
+    tasks = [{"key": key, "yaml": identity, "k": k, "as_is": False, "share": shared,
+              "label": f"run {k} (seed {run_seed(scenario.seed, k)}; --run {k} reproduces it)"}
              for k, key in enumerate(keys)]
     clock: dict = {}
     run_tasks(tasks, store, workers=workers, scheduler=scheduler, progress=progress, clock=clock,

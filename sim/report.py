@@ -1356,43 +1356,27 @@ def _build_report(results: Path, out: Path) -> Path:
     return index
 
 
-def make_report(results: str | Path, outdir: str | Path | None = None) -> Path:
+def make_report(results: str | Path, outdir: str | Path | None = None, force: bool = False) -> Path:
     """Write the figures and an ``index.html`` for a results file of ``bet run``, ``bet
     montecarlo`` or ``bet sweep`` into ``outdir`` (default ``results/report/<file stem>``);
     return the path of index.html.
 
-    The folder is built as a temporary sibling and renamed into place when complete (an
-    existing report there is replaced); on any error nothing of it is left behind and an
-    existing report is kept. Single run: Figs. 3–8, the BET error and residual figures,
+    The report's files are built in a temporary folder and moved into ``outdir`` when
+    complete (sim.output_safety: only the report's own files are written or replaced, a
+    folder holding anything else is refused unless ``force``); on any error nothing of it
+    is left behind and an existing report is kept. Single run: Figs. 3–8, the BET error and residual figures,
     the tri-redundant IMU comparison and the key numbers of ``summary_json``; Monte Carlo:
     the envelope and NEES figures and the ``statistics_json`` numbers; sweep: the BET rms
     against the swept value and a table of the points. The page shows the command that
     produced the file; its inline script writes ``images=N broken=M`` into
     ``<pre id="image-check">`` after the page has loaded.
     """
-    import shutil
-
     from estimator.errors import InputError
+    from sim.output_safety import check_report_folder, write_report_folder
     results = Path(results)
     if not results.is_file():
         raise InputError(f"{results}: no such results file")
     out = Path(outdir) if outdir is not None else Path("results") / "report" / results.stem
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    old = out.with_name(f".{out.name}.{os.getpid()}.old")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    try:
-        _build_report(results, tmp)
-        if out.exists():
-            if not out.is_dir():
-                raise InputError(f"{out}: exists and is not a folder")
-            os.replace(out, old)
-        os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        if old.exists() and not out.exists():
-            os.replace(old, out)
-        raise
-    shutil.rmtree(old, ignore_errors=True)
+    check_report_folder(out, force)
+    write_report_folder(out, lambda tmp: _build_report(results, tmp), keep=[results])
     return out / "index.html"

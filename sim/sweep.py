@@ -62,7 +62,10 @@ def point_scenario(scenario, key: str, value, formulation: str):
 
     from sim.scenario import Scenario, _format_error, apply_override
     data = scenario.model_dump(mode="json")
-    apply_override(data, f"{key}={json.dumps(value)}")
+    try:
+        apply_override(data, f"{key}={json.dumps(value)}")
+    except InputError as exc:
+        raise InputError(str(exc).replace("--set ", "--param ", 1)) from None
     apply_override(data, f"estimate.formulation={formulation}")
     data["sweep"] = None
     try:
@@ -75,16 +78,46 @@ def sweep(scenario, key: str, values: list, output: Path, *, runs: int = 1,
           formulations=FORMULATIONS, workers=None, scheduler=None, force=False,
           progress=True) -> dict:
     """Run the sweep (module docstring); returns ``{"param", "values", "runs", "points": […]}``."""
-    if runs < 1:
-        raise InputError(f"-n {runs}: the number of runs must be at least 1")
+    from sim.cluster import check_engine
+    from sim.output_safety import OutputLock
+    from sim.runfiles import check_run_count
+    check_run_count(runs, f"-n {runs}")
+    check_engine(workers, scheduler)
     if not values:
         raise InputError(f"--param {key}: no values")
-    start = time.perf_counter()
+    if key == "estimate.formulation" or key == "sweep" or key.startswith("sweep."):
+        raise InputError(f"--param {key}: the sweep sets this itself (every point runs each of "
+                         f"{', '.join(formulations)}); sweep another field")
+    check_run_count(len(values) * len(formulations) * runs,
+                    f"--param {key}: {len(values)} values × {len(formulations)} formulations × {runs} runs")
     base = scenario.model_copy(update={"sweep": None})
     points = [[point_scenario(base, key, v, f) for f in formulations] for v in values]
+    seen: dict[str, object] = {}
+    for value, row in zip(values, points):
+        text = row[0].to_yaml()
+        if text in seen:
+            raise InputError(f"--param {key}: the values {json.dumps(seen[text])} and {json.dumps(value)} "
+                             f"give the same scenario (each point is computed once: give it once)")
+        seen[text] = value
+    with OutputLock(output):
+        return _sweep(base, key, values, points, Path(output), runs, formulations, workers, scheduler,
+                      force, progress)
+
+
+def _sweep(base, key, values, points, output, runs, formulations, workers, scheduler, force,
+           progress) -> dict:
+    from sim.montecarlo import run_seed
+    from sim.runfiles import check_seeds
+    start = time.perf_counter()
     identity = yaml.safe_dump({"scenario": base.to_yaml(), "param": key, "values": values,
                                "runs": runs, "formulations": list(formulations)}, sort_keys=True)
     store = RunStore(output, identity, force, fmt=FORMAT, root="sweep/tasks")
+
+    def seed_of(task_key: str):
+        i, _, k = task_key.split("/")
+        point_seed = points[int(i)][0].seed
+        return point_seed if runs == 1 else run_seed(point_seed, int(k))
+    check_seeds(store.done, seed_of, output)
     shared = not base.montecarlo.disperse
     tasks = []
     for i, row in enumerate(points):
@@ -92,7 +125,9 @@ def sweep(scenario, key: str, values: list, output: Path, *, runs: int = 1,
             share = shared and sc.truth == base.truth
             for k in range(runs):
                 tasks.append({"key": f"{i}/{f}/{k}", "yaml": sc.to_yaml(), "k": k,
-                              "as_is": runs == 1, "share": share})
+                              "as_is": runs == 1, "share": share,
+                              "label": f"point {key}={json.dumps(values[i])}, formulation {f}"
+                                       + (f", run {k}" if runs > 1 else "")})
     clock: dict = {}
     run_tasks(tasks, store, workers=workers, scheduler=scheduler, progress=progress, clock=clock,
               base=base)
