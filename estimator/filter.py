@@ -588,7 +588,11 @@ def read_inputs(path, tracking_path=None):
     with open_h5(path) as f:
         if "epoch_utc" not in f.attrs:
             raise InputError(f"{path}: missing root attribute epoch_utc (the time origin)")
-        frames = EarthFrames(str(f.attrs["epoch_utc"]), float(f.attrs.get("dut1_s", 0.0)))
+        from estimator.h5store import read_attr_vector
+        dut1 = float(read_attr_vector(f, "dut1_s", 1)[0])          # numeric and finite, or one line
+        if abs(dut1) > 1.0:
+            raise InputError(f"{path}: root attribute dut1_s = {dut1:g} s, beyond the ±1 s of UT1 − UTC")
+        frames = EarthFrames(str(f.attrs["epoch_utc"]), dut1)
         if "strapdown" in f:
             strapdown = StrapdownData.from_h5(f)
         elif PlatformData.units_in(f):

@@ -223,6 +223,11 @@ class Tracking:
         s = read_group(parent, "tracking/stations")
         stations = Stations(name=read_array(s, "name", dtype=str), lat=read_array(s, "lat"),
                             lon=read_array(s, "lon"), alt=read_array(s, "alt"))
+        for name in ("lat", "lon", "alt"):
+            value = getattr(stations, name)
+            if value.shape != (len(stations.name),) or not np.isfinite(value).all():
+                raise InputError(f"{parent.file.filename}: dataset /tracking/stations/{name} must hold one "
+                                 f"finite number per station ({len(stations.name)}), has {value.tolist()}")
         return cls(t=read_array(g, "t"), station=read_array(g, "station", dtype=int),
                    kind=read_array(g, "kind", dtype=str), value=read_array(g, "value"),
                    sigma=read_array(g, "sigma"), stations=stations)

@@ -172,6 +172,8 @@ def cmd_run(args) -> int:
     from sim.runner import run, summary_table
     scenario = _scenario(args)
     output = _output(args.output or _default_output(args, scenario), args.scenario)
+    from sim.output_safety import refuse_study_overwrite
+    refuse_study_overwrite(output, force=False)
     result = run(scenario, output)
     if args.json:
         print(_dumps(result.summary))
@@ -317,6 +319,8 @@ def cmd_montecarlo(args) -> int:
             raise InputError(f"--run {args.run}: run indices start at 0")
         one = run_scenario(scenario, args.run)
         output = _output(args.output or _default_output(args, scenario, f"_run{args.run}"), args.scenario)
+        from sim.output_safety import refuse_study_overwrite
+        refuse_study_overwrite(output, args.force)
         result = run(one, output)
         print(_dumps(result.summary) if args.json else summary_table(result.summary))
         return 0

@@ -167,7 +167,10 @@ def connect(workers: int | None, scheduler: str | None):
         return client, None
     cluster = LocalCluster(n_workers=workers or 2, threads_per_worker=1, processes=True,
                            dashboard_address=None, worker_dashboard_address=None,
-                           silence_logs=logging.CRITICAL)
+                           silence_logs=logging.CRITICAL,
+                           # the scheduler's HTTP server (health routes) runs even without a
+                           # dashboard: on a free loopback port, so never "Port 8787 is in use"
+                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
     return Client(cluster), cluster
 
 

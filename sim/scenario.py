@@ -48,9 +48,10 @@ def check_output_samples(t_start_s: float, t_end_s: float, rate_hz: float, field
 class Scenario(StrictModel):
     """One scenario: the truth to fly, the sensors that observe it, how to process them."""
 
-    name: str
+    name: str = Field(min_length=1, max_length=100, pattern=r"^[^/\x00]+$",
+                      description="names the default output files: at most 100 characters, no '/'")
     description: str = ""
-    seed: int = Field(0, ge=0)
+    seed: int = Field(0, ge=0, lt=2**63, description="master seed (fits the HDF5 root attribute, int64)")
     epoch_utc: str = Field(description="time origin t = 0, ISO-8601 UTC")
     dut1_s: float = Field(0.0, ge=-1.0, le=1.0, description="UT1 − UTC")
     truth: TruthSettings
@@ -115,8 +116,9 @@ def parse_override(assignment: str) -> tuple[str, list[str], object]:
         raise InputError(f"--set {key}: expected dotted.key=value")
     try:
         value = yaml.safe_load(text) if text.strip() else None
-    except yaml.YAMLError:
-        raise InputError(f"--set {key}: the value {text!r} is not valid YAML") from None
+    except (yaml.YAMLError, ValueError):             # ValueError: an integer of > 4300 digits
+        shown = text if len(text) <= 60 else text[:40] + f"… ({len(text)} characters)"
+        raise InputError(f"--set {key}: the value {shown!r} is not valid YAML (or an integer of over 4300 digits)") from None
     return key, parts, value
 
 
@@ -224,6 +226,8 @@ def _read_mapping(path: Path) -> dict:
         mark = getattr(exc, "problem_mark", None)
         where = f" line {mark.line + 1}" if mark else ""
         raise InputError(f"{path}:{where}: not valid YAML") from None
+    except ValueError as exc:                        # an integer of more than 4300 digits
+        raise InputError(f"{path}: a value is out of range ({' '.join(str(exc).split()[:6])}…)") from None
     if not isinstance(data, dict):
         raise InputError(f"{path}: a scenario is a mapping of fields")
     return data
