@@ -269,6 +269,11 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     if not inside.any():
         raise InputError(f"tracking: no measurement inside the strapdown span "
                          f"[{t[0]:.3f}, {t[-1]:.3f}] s (tracking t = {t_m.min():.3f}…{t_m.max():.3f} s)")
+    if not inside.all():                 # reported, not silently dropped
+        import warnings
+        out = np.flatnonzero(~inside)
+        warnings.warn(f"tracking: {len(out)} row(s) outside the strapdown span [{t[0]:.3f}, {t[-1]:.3f}] s "
+                      f"are not used (first: row {out[0]}, t = {t_m[out[0]]:.3f} s)", stacklevel=2)
     rows = np.flatnonzero(inside)
     rows = rows[np.argsort(t_m[rows], kind="stable")]
     j = np.clip(np.searchsorted(t, t_m[rows]), 1, len(t) - 1)

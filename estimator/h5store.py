@@ -183,13 +183,31 @@ def atomic_h5(path: str | os.PathLike, mode: str = "w"):
         if interrupted:
             raise KeyboardInterrupt
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         _unlink_uninterrupted(tmp)
+        reason = _no_room(exc)
+        if reason:
+            raise InputError(f"{path}: cannot write ({reason}); nothing was written") from None
         raise
     finally:
         writing -= 1
     if interrupted:                    # arrived during the rename: the file is complete
         raise KeyboardInterrupt
+
+
+def _no_room(exc: BaseException) -> str | None:
+    """The reason when ``exc`` is a full disk, a quota or a file size limit (``ulimit -f``):
+    an OSError with that errno, or h5py's RuntimeError/OSError quoting it."""
+    import errno
+    import re
+    codes = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT}
+    if isinstance(exc, OSError) and exc.errno in codes:
+        return os.strerror(exc.errno)
+    if isinstance(exc, (OSError, RuntimeError)):
+        m = re.search(r"errno = (\d+)", str(exc))
+        if m and int(m.group(1)) in codes:
+            return os.strerror(int(m.group(1)))
+    return None
 
 
 def _unlink_uninterrupted(tmp: Path) -> None:

@@ -262,6 +262,7 @@ def score_file(path: Path, truth_path: Path, formulation: str | None = None) -> 
         if "truth" not in f:
             raise InputError(f"{truth_path}: no /truth group (make it with bet truth)")
         truth_epoch = f.attrs.get("epoch_utc")
+        truth_attrs = dict(f.attrs)
         truth = Truth.from_h5(f)
     with open_h5(path) as f:
         if "strapdown" not in f:
@@ -269,6 +270,8 @@ def score_file(path: Path, truth_path: Path, formulation: str | None = None) -> 
         epoch = f.attrs.get("epoch_utc")
         if epoch is not None and truth_epoch is not None and str(epoch) != str(truth_epoch):
             raise InputError(f"{path}: epoch_utc {epoch!s} differs from {truth_path}'s {truth_epoch!s}")
+        from sim.provenance import check_same_flight
+        check_same_flight(path, f.attrs, truth_path, truth_attrs)
         sd = StrapdownData.from_h5(f)
         if sd.t[0] < truth.t[0] - 1e-9 or sd.t[-1] > truth.t[-1] + 1e-9:
             raise InputError(f"{path}: /strapdown spans {sd.t[0]:.2f}–{sd.t[-1]:.2f} s, outside "

@@ -280,11 +280,42 @@ def write_reference(name: str, metrics: dict) -> Path:
 def load_reference(name: str) -> dict:
     path = reference_path(name)
     try:
-        return json.loads(path.read_text())
+        body = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise InputError(f"{path}: no reference (run `bet regress {name} --update` to create it)") from None
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a folder, not a reference file") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not UTF-8 text") from None
     except json.JSONDecodeError as exc:
         raise InputError(f"{path}: not valid JSON (line {exc.lineno})") from None
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{path}: cannot be read ({exc.__class__.__name__})") from None
+    return check_reference(body, path)
+
+
+def _number(v) -> bool:
+    return v is None or (isinstance(v, (int, float)) and not isinstance(v, bool))
+
+
+def check_reference(body, path) -> dict:
+    """A reference file's shape: an object with ``metrics`` (numbers or null), optional
+    ``rtol`` (numbers ≥ 0) and ``default_rtol`` (a number ≥ 0)."""
+    if not isinstance(body, dict):
+        raise InputError(f"{path}: a reference is a JSON object, not {type(body).__name__}")
+    metrics = body.get("metrics")
+    if not isinstance(metrics, dict):
+        raise InputError(f"{path}: metrics: missing or not an object")
+    for key, value in metrics.items():
+        if not _number(value):
+            raise InputError(f"{path}: metrics.{key}: {value!r} is not a number")
+    rtol = body.get("rtol", {})
+    if not isinstance(rtol, dict):
+        raise InputError(f"{path}: rtol: not an object")
+    for key, value in {**rtol, "default_rtol": body.get("default_rtol", DEFAULT_RTOL)}.items():
+        if value is None or not _number(value) or not value >= 0:
+            raise InputError(f"{path}: rtol.{key}: {value!r} is not a tolerance ≥ 0")
+    return body
 
 
 def side_by_side(name: str, bad) -> str:
@@ -304,6 +335,10 @@ def regress(names: list[str] | None = None, update: bool = False, ctx: Context |
     unknown = [n for n in names if n not in CASES]
     if unknown:
         raise InputError(f"bet regress: unknown case {unknown[0]!r} (known: {', '.join(CASES)})")
+    if update:                          # a reference that cannot be written: before the run
+        from estimator.h5store import check_output
+        for name in names:
+            check_output(reference_path(name), flag="--update")
     ctx = ctx or Context()
     out = {}
     for name in names:

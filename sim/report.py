@@ -590,6 +590,8 @@ def read_montecarlo(path: str | Path, max_runs: int = MC_RUN_LINES) -> MonteCarl
             raise InputError(f"{path}: damaged Monte Carlo results file "
                              f"({exc.__class__.__name__}: {exc})") from None
         n = int(f.attrs.get("runs", stats.get("runs", len(keys))))
+        from sim.runfiles import check_statistics
+        check_statistics(path, n, stats, arrays)
         return MonteCarloResults(n_runs=n, t=t, arrays=arrays, statistics=stats, runs=runs,
                                  scenario=text(f.attrs.get("scenario")),
                                  epoch_utc=text(f.attrs.get("epoch_utc")))

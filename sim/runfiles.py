@@ -95,3 +95,21 @@ def refuse_dropped_runs(done: dict, keys: list[str], output: Path, force: bool) 
         raise InputError(f"{output}: holds {len(done)} finished runs, -n {len(keys)} would drop "
                          f"{len(extra)} of them (run {extra[0]} …); give -n {len(done)} or more, "
                          f"or use --force to start again")
+
+
+def check_statistics(path, n_runs: int, stats: dict, arrays: dict) -> None:
+    """A finished Monte Carlo file worth reporting: at least one run, and finite statistics
+    (σ-ratios, NEES fractions, the per-epoch envelopes) — else one line naming what is wrong."""
+    import math
+    if n_runs < 1 or not stats.get("runs"):
+        raise InputError(f"{path}: a Monte Carlo of 0 runs (nothing to report)")
+    for key in ("sigma_ratio", "filter_sigma_ratio"):
+        for group, value in (stats.get(key) or {}).items():
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise InputError(f"{path}: statistics_json {key}.{group} is {value!r}, not a number "
+                                 f"(damaged Monte Carlo results file)")
+    for name, value in arrays.items():
+        a = np.asarray(value)
+        if a.dtype.kind in "iuf" and not np.isfinite(a).all():
+            raise InputError(f"{path}: dataset /montecarlo/statistics/{name} holds NaN or ±inf "
+                             f"(damaged Monte Carlo results file)")
