@@ -297,7 +297,7 @@ def run_tasks(tasks: list[dict], store: RunStore, *, workers, scheduler, progres
     """Run the tasks not yet in ``store`` on dask; commit each as it finishes.
 
     A task: ``{"key", "yaml", "k", "as_is", "share"}``; ``share`` = the task's truth is the
-    truth of ``base`` (flown once here and scattered to the workers), else each task flies."""
+    truth of ``base`` (flown once, as a dask task the runs depend on), else each task flies."""
     from dask.distributed import as_completed
     from tqdm import tqdm
 
@@ -310,10 +310,10 @@ def run_tasks(tasks: list[dict], store: RunStore, *, workers, scheduler, progres
     try:
         truth = None
         if any(t["share"] for t in todo):
+            # the shared truth is a task, not scattered data: if the worker holding it dies
+            # (the only worker of a cluster, say), dask flies it again on another one
             from sim.truth import fly
-            mark = time.perf_counter()
-            truth = client.scatter(fly(base), broadcast=True)
-            clock["truth_s"] = round(time.perf_counter() - mark, 3)
+            truth = client.submit(fly, base, key=f"bet-truth-{hashlib.sha1(base.to_yaml().encode()).hexdigest()[:16]}")
         futures = [client.submit(simulate_run, t["yaml"], t["k"], truth if t["share"] else None,
                                  t["key"], t["as_is"],
                                  key=f"bet-{hashlib.sha1((t['yaml'] + t['key']).encode()).hexdigest()[:16]}")
