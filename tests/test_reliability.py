@@ -9,6 +9,7 @@ import hashlib
 import json
 import os
 import shutil
+import signal
 import stat
 import subprocess
 import sys
@@ -429,3 +430,23 @@ def test_messages_of_data_files_carry_the_file(tmp_path, capsys):
         f.attrs["epoch_utc"] = "not a time"
     capsys.readouterr()
     fails(capsys, ["estimate", run, "-o", tmp_path / "e.h5"], f"bet: error: {run}: epoch_utc")
+
+
+# ------------------------------------------------------------------ 9. a second interrupt
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_second_interrupt_during_shutdown_still_exits_130(sig, tmp_path):
+    out = tmp_path / "m.h5"
+    proc = subprocess.Popen([sys.executable, "-m", "sim.cli", *mc_args(out, 8)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    runs = out.with_name(out.name + ".runs")
+    end = time.monotonic() + 300
+    while not list(runs.glob("run-*.h5")) and time.monotonic() < end:
+        time.sleep(0.1)
+    proc.send_signal(sig)
+    time.sleep(0.3)
+    proc.send_signal(sig)                         # while the cluster shuts down
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and err.strip().splitlines()[-1] == "bet: interrupted", err
+    assert not out.exists() and list(tmp_path.glob("**/*.tmp")) == [] and not (tmp_path / "m.h5.lock").exists()
