@@ -15,7 +15,8 @@ from pathlib import Path
 
 import h5py
 import numpy as np
-import pytest
+from test_cluster_connection import free_port
+from test_montecarlo import wait_for
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = str(ROOT / "scenarios" / "sts1_nominal.yaml")
@@ -24,21 +25,6 @@ SHORT = ["--set", "truth.end.time_s=570", "--set", "sensors.tracking.start_s=455
          "sensors.tracking.stations=[{name: WAKE, latitude_deg: 21.8, longitude_deg: 170.5, altitude_m: 10.0}]"]
 N = 4
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}       # the workers import this tree's sim/, as the command
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_for(predicate, timeout, what):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return
-        time.sleep(0.1)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def content(path: Path) -> dict:

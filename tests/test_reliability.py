@@ -450,3 +450,16 @@ def test_a_second_interrupt_during_shutdown_still_exits_130(sig, tmp_path):
     assert proc.returncode == 130, err
     assert "Traceback" not in err and err.strip().splitlines()[-1] == "bet: interrupted", err
     assert not out.exists() and list(tmp_path.glob("**/*.tmp")) == [] and not (tmp_path / "m.h5.lock").exists()
+
+
+def test_regress_update_into_an_unwritable_folder_fails_before_the_run(monkeypatch, capsys):
+    """The reference folder cannot be written (here: under /proc, read-only even for root):
+    refused at once, before any case is computed."""
+    import sim.regress
+    monkeypatch.setattr(sim.regress, "REFERENCES", Path("/proc/self/bet-references"))
+    start = time.monotonic()
+    code = main(["regress", "sts1_nominal", "--update"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "not writable" in err[0] and "/proc/self/bet-references" in err[0], err
+    assert time.monotonic() - start < 5
+

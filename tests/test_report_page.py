@@ -207,9 +207,13 @@ def test_default_folder_and_replace(files, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     first = make_report(files["sweep"])
     assert first == Path("results") / "report" / files["sweep"].stem / "index.html"
-    (first.parent / "stale.txt").write_text("from an older report")
-    second = make_report(files["sweep"])
-    assert second == first and not (first.parent / "stale.txt").exists()
+    assert make_report(files["sweep"]) == first                      # its own report: replaced
+    (first.parent / "notes.txt").write_text("a user's notes")         # issue 21: never removed
+    from estimator.errors import InputError
+    with pytest.raises(InputError, match="notes.txt"):
+        make_report(files["sweep"])
+    second = make_report(files["sweep"], force=True)
+    assert second == first and (first.parent / "notes.txt").read_text() == "a user's notes"
     assert sorted(p.name for p in first.parent.parent.iterdir()) == [files["sweep"].stem]
 
 
