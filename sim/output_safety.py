@@ -28,6 +28,7 @@ from estimator.errors import InputError
 
 REPORT_META = "bet-report-files"
 _META_RE = re.compile(r'<meta name="' + REPORT_META + r'" content="([^"]*)">')
+_IMG_RE = re.compile(r'<img src="([^"]+\.png)"')
 _TMP_PREFIX = ".bet-report-"
 
 
@@ -80,9 +81,11 @@ def _own_files(folder: Path) -> set[str]:
     except OSError:
         return set()
     m = _META_RE.search(text)
-    if m is None:
-        return set()
-    return set(html.unescape(m.group(1)).split()) | {"index.html"}
+    if m is not None:
+        return set(html.unescape(m.group(1)).split()) | {"index.html"}
+    if '<pre id="image-check"' in text:        # a report of an earlier version: the PNGs it shows
+        return {html.unescape(n) for n in _IMG_RE.findall(text) if "/" not in n} | {"index.html"}
+    return set()
 
 
 def _stale_tmp(name: str) -> bool:

@@ -129,6 +129,20 @@ def test_report_replaces_its_own_earlier_report_and_removes_only_its_own_files(m
     assert (out / "mine.txt").read_text() == "a user's file"
 
 
+def test_report_of_an_earlier_version_is_recognised_as_its_own(mc, tmp_path, capsys):
+    """A report folder written before its index.html listed its files (no <meta>): its
+    index.html and the PNGs the page shows are the report's; anything else is not."""
+    import re
+    out = tmp_path / "r"
+    assert main(["report", str(mc), "-o", str(out)]) == 0
+    page = out / "index.html"
+    page.write_text(re.sub(r'<meta name="bet-report-files"[^>]*>\n?', "", page.read_text()))
+    assert main(["report", str(mc), "-o", str(out)]) == 0
+    page.write_text(re.sub(r'<meta name="bet-report-files"[^>]*>\n?', "", page.read_text()))
+    (out / "data.csv").write_text("1,2\n")
+    fails(capsys, ["report", mc, "-o", out], "data.csv")
+
+
 @pytest.mark.parametrize("where", [".", ".."])
 def test_report_to_dot_and_dotdot_is_one_line(where, mc, tmp_path, monkeypatch, capsys):
     work = tmp_path / "a" / "b"
