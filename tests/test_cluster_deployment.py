@@ -14,9 +14,8 @@ import time
 from pathlib import Path
 
 import h5py
-import numpy as np
 from test_cluster_connection import free_port
-from test_montecarlo import wait_for
+from test_montecarlo import assert_identical, wait_for
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = str(ROOT / "scenarios" / "sts1_nominal.yaml")
@@ -85,13 +84,7 @@ def test_scheduler_and_workers_of_readme_with_a_worker_killed_mid_run(tmp_path):
         workers.append(start_worker(address))                 # a new one joins
         _, err = run.communicate(timeout=600)
         assert run.returncode == 0, err
-        a, b = content(local), content(out)
-        assert a.keys() == b.keys()
-        for key in a:
-            if isinstance(a[key], np.ndarray):
-                assert a[key].dtype == b[key].dtype and np.array_equal(a[key], b[key]), key
-            else:
-                assert a[key] == b[key], key
+        assert_identical(content(local), content(out))
     finally:
         if run is not None and run.poll() is None:
             run.kill()
