@@ -69,7 +69,8 @@ def main(argv: list[str] | None = None) -> int:
             with contextlib.suppress(ValueError):    # not in the main thread: leave it
                 signal.signal(sig, _terminate)
                 previous[sig] = current
-    source = getattr(args, "sensors", None) or getattr(args, "file", None) or getattr(args, "results", None)
+    source = (getattr(args, "sensors", None) or getattr(args, "file", None) or getattr(args, "results", None)
+              or getattr(args, "manifest", None))
     h5store.interrupted = False
     interrupted = False
     try:

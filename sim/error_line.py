@@ -13,7 +13,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-PATH_ARGS = ("scenario", "truth", "sensors", "file", "tracking", "results", "output", "outdir")
+PATH_ARGS = ("scenario", "truth", "sensors", "file", "tracking", "initial_state", "manifest", "results",
+             "output", "outdir")
 """The argparse destinations that name files, in the order a prefix is chosen."""
 
 
