@@ -36,9 +36,13 @@ def _named(args) -> list[str]:
 def input_error_line(message: str, args) -> str:
     """``bet: error: …`` for an InputError: prefixed with the first input file (the
     scenario, else the data file) unless the message already starts with one of the
-    command's files."""
+    command's files or with another existing file (a table a manifest names, a run file)."""
+    import os
     named = _named(args)
-    if named and not any(message.startswith(n) for n in named):
+    head = message.split(": ", 1)[0]
+    names_a_file = any(message.startswith(n) for n in named) or (
+        ": " in message and len(head) < 4096 and os.path.exists(head))
+    if named and not names_a_file:
         message = f"{named[0]}: {message}"
     return f"bet: error: {' '.join(message.split())}"
 
