@@ -306,6 +306,11 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     if not inside.any():
         raise InputError(f"tracking: no measurement inside the strapdown span "
                          f"[{t[0]:.3f}, {t[-1]:.3f}] s (tracking t = {t_m.min():.3f}…{t_m.max():.3f} s)")
+    if not inside.all():                 # reported, not silently dropped
+        import warnings
+        out = np.flatnonzero(~inside)
+        warnings.warn(f"tracking: {len(out)} row(s) outside the strapdown span [{t[0]:.3f}, {t[-1]:.3f}] s "
+                      f"are not used (first: row {out[0]}, t = {t_m[out[0]]:.3f} s)", stacklevel=2)
     rows = np.flatnonzero(inside)
     rows = rows[np.argsort(t_m[rows], kind="stable")]
     j = np.clip(np.searchsorted(t, t_m[rows]), 1, len(t) - 1)
@@ -592,7 +597,11 @@ def read_inputs(path, tracking_path=None):
     with open_h5(path) as f:
         if "epoch_utc" not in f.attrs:
             raise InputError(f"{path}: missing root attribute epoch_utc (the time origin)")
-        frames = EarthFrames(str(f.attrs["epoch_utc"]), float(f.attrs.get("dut1_s", 0.0)))
+        from estimator.h5store import read_attr_vector
+        dut1 = float(read_attr_vector(f, "dut1_s", 1)[0])          # numeric and finite, or one line
+        if abs(dut1) > 1.0:
+            raise InputError(f"{path}: root attribute dut1_s = {dut1:g} s, beyond the ±1 s of UT1 − UTC")
+        frames = EarthFrames(str(f.attrs["epoch_utc"]), dut1)
         if "strapdown" in f:
             strapdown = StrapdownData.from_h5(f)
         elif PlatformData.units_in(f):

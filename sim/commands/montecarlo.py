@@ -19,6 +19,8 @@ def handle(args) -> int:
             raise InputError(f"--run {args.run}: run indices start at 0")
         one = run_scenario(scenario, args.run)
         output = checked_output(args.output or default_output(args, scenario, f"_run{args.run}"), args.scenario)
+        from sim.output_safety import refuse_study_overwrite
+        refuse_study_overwrite(output, args.force)
         result = run(one, output)
         print(dumps(result.summary) if args.json else summary_table(result.summary))
         return 0

@@ -14,10 +14,11 @@ def handle(args) -> int:
     scenario = scenario_of(args)
     if args.param:
         key, values = parse_param(args.param)
-        runs, formulations = args.n or 1, None
+        runs, formulations = (1 if args.n is None else args.n), None
     elif scenario.sweep is not None:
         key, values = scenario.sweep.param, scenario.sweep.values
-        runs, formulations = args.n or scenario.sweep.runs, scenario.sweep.formulations
+        runs = scenario.sweep.runs if args.n is None else args.n
+        formulations = scenario.sweep.formulations
     else:
         raise InputError("--param: required (the scenario has no sweep section)")
     output = checked_output(args.output or default_output(args, scenario, "_sweep"), args.scenario)
