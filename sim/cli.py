@@ -236,6 +236,11 @@ def cmd_estimate(args) -> int:
     return 0
 
 
+def cmd_aero(args) -> int:
+    from sim.aero_stage import command
+    return command(args)
+
+
 def score_file(path: Path, truth_path: Path, formulation: str | None = None) -> dict:
     """The run summary of ``bet run`` (sim.runner.execute's keys) for a file made step by
     step: ``/strapdown`` (bet preprocess) scored against ``truth_path``'s ``/truth``, and
@@ -485,6 +490,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="default hybrid")
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     p.set_defaults(func=cmd_estimate)
+
+    p = sub.add_parser("aero", help="BET + strapdown → air data, C_L, C_D, L/D and the atmosphere from "
+                       "the drag, with σ (/aero/<formulation>)")
+    p.add_argument("file", type=Path, help="HDF5 file with /estimate/<formulation>, /strapdown and epoch_utc "
+                   "(/truth too for --atmosphere truth and the scores)")
+    p.add_argument("--atmosphere", help="standard (1976, fluids), truth, or a profile CSV "
+                   "(default: the file's scenario aero.atmosphere, else standard)")
+    p.add_argument("--formulation", choices=["hybrid", "classical", "classical_no_misalignment"],
+                   help="which /estimate (default hybrid if present)")
+    p.add_argument("--vehicle", type=Path, help="JSBSim vehicle file with the aero/coefficient/* tables "
+                   "(default sim/aircraft/orbiter/orbiter.xml)")
+    p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
+    p.set_defaults(func=cmd_aero)
 
     p = sub.add_parser("score", help="score a file made step by step (bet preprocess [→ bet estimate]) "
                        "against a truth file: the summary of bet run")

@@ -33,6 +33,8 @@ class RunResult:
     estimate: Estimate | None
     initial: InitialState | None
     summary: dict
+    aero: object = None
+    """estimator.aero.AeroResult when there was an estimate."""
 
 
 def default_output(scenario: Scenario) -> Path:
@@ -88,7 +90,7 @@ def execute(scenario: Scenario, truth: Truth | None = None) -> RunResult:
         "selection": preprocessed.selection.describe() if preprocessed.selection else "",
         "rejected_samples": {str(u): r.n_rejected for u, r in preprocessed.samples.items()},
     }
-    est, initial = None, None
+    est, initial, aero = None, None, None
     if sensors.tracking is not None and len(sensors.tracking.t):
         mark = time.perf_counter()
         options = estimator_options(scenario)
@@ -99,12 +101,17 @@ def execute(scenario: Scenario, truth: Truth | None = None) -> RunResult:
         clock["estimate_s"] = time.perf_counter() - mark
         true_bias = [st.range_bias_m for st in scenario.sensors.tracking.stations]
         summary.update(estimate_summary(est, truth, sd, sensors.errors.get("platform_imu", {}), true_bias))
+        mark = time.perf_counter()
+        from sim.aero_stage import run_stage
+        aero, summary["aero"] = run_stage(scenario.aero, truth, est, sd,
+                                          EarthFrames(scenario.epoch_utc, scenario.dut1_s))
+        clock["aero_s"] = time.perf_counter() - mark
         unit = preferred_unit(sd)
         if scenario.feed_back_corrections and unit > 0:
             corrected = preprocess(sensors.imu, scenario.preprocess, corrections={unit: est.corrections()})
             summary["strapdown_corrected"] = score_strapdown(corrected.strapdown, truth)
     summary["timing"] = {k: round(v, 3) for k, v in clock.items()}
-    return RunResult(truth, sensors, preprocessed, est, initial, summary)
+    return RunResult(truth, sensors, preprocessed, est, initial, summary, aero)
 
 
 def write(result: RunResult, scenario: Scenario, output: str | Path) -> None:
@@ -117,6 +124,8 @@ def write(result: RunResult, scenario: Scenario, output: str | Path) -> None:
         if result.estimate is not None:
             result.initial.to_h5(f)
             result.estimate.to_h5(f)
+        if result.aero is not None:
+            result.aero.to_h5(f)
         f.attrs["summary_json"] = json.dumps(result.summary)
 
 
@@ -131,9 +140,20 @@ def summary_table(summary: dict) -> str:
              f"{'  samples (in gaps)':<40}{s['samples']:>12d}{s['samples_in_gap']:>12d}",
              "",
              *_estimate_lines(summary),
+             *_aero_lines(summary),
              f"unit selection: {summary['selection'] or '-'}",
              "timing: " + ", ".join(f"{k} {v:.2f}" for k, v in summary["timing"].items())]
     return "\n".join(lines)
+
+
+def _aero_lines(summary: dict) -> list[str]:
+    a = summary.get("aero")
+    if not a or not a.get("samples"):
+        return []
+    return [f"aero (atmosphere {a['atmosphere']}) vs truth where q̄ ≥ {a['qbar_min_pa']:g} Pa: "
+            f"C_L {a['cl_rel_rms']:.3%}, C_D {a['cd_rel_rms']:.3%}, L/D {a['ld_rel_rms']:.3%} rms; "
+            f"α {a['alpha_rms_deg']:.4f}°, β {a['beta_rms_deg']:.4f}° rms; ρ from drag {a['rho_rel_rms']:.3%}; "
+            f"within 3σ {a['within_3sigma_fraction']:.3f}", ""]
 
 
 def _estimate_lines(summary: dict) -> list[str]:

@@ -17,6 +17,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 
 from estimator.errors import InputError
 from estimator.frames import parse_epoch_utc
+from estimator.aero import AeroOptions
 from estimator.filter import EstimatorOptions
 from estimator.preprocess import PreprocessOptions
 from sim.montecarlo import MonteCarloSettings
@@ -57,6 +58,8 @@ class Scenario(StrictModel):
     sensors: SensorSettings = SensorSettings()
     preprocess: PreprocessOptions = PreprocessOptions()
     estimate: EstimatorOptions = EstimatorOptions()
+    aero: AeroOptions = Field(default_factory=AeroOptions,
+                              description="bet run's air-data and aerodynamics stage (estimator.aero)")
     montecarlo: MonteCarloSettings = MonteCarloSettings()
     sweep: SweepSettings | None = Field(None, description="the sweep bet sweep runs without --param")
     feed_back_corrections: bool = Field(

@@ -60,6 +60,7 @@ from estimator.frames import OMEGA_EARTH_RAD_S, EarthFrames
 from estimator.h5store import QUATERNION_ORDER, read_array, read_group, write_array
 from sim.guidance import AlphaSchedule, BankProfile, Guidance
 from sim.schema import StrictModel
+from sim.truth_atmosphere import TruthAtmosphere, WindProfile
 
 FT_M = 0.3048
 G0 = 9.80665
@@ -74,6 +75,8 @@ MAX_TRUTH_STEPS = 5_000_000
 """Upfront guard: (end.max_time_s − entry_interface.time_s) / step_s above this is refused
 before flying (the raw state alone would need 17 doubles per step, ≈ 0.7 GB here)."""
 PSF_PA = 47.88025898033584
+SLUG_FT3_KG_M3 = 515.3788183931961
+"""slug/ft³ → kg/m³ (14.593902937206364 kg / 0.3048³ m³)."""
 AIRCRAFT_DIR = Path(__file__).resolve().parent / "aircraft"
 VEHICLE = "orbiter"
 
@@ -92,13 +95,20 @@ STATE_PROPERTIES = (
     "forces/fbx-total-lbs", "forces/fby-total-lbs", "forces/fbz-total-lbs",
     "velocities/mach", "aero/qbar-psf",
     "attitude/phi-rad", "attitude/theta-rad", "attitude/psi-rad",
+    # air data, the atmosphere and the coefficients JSBSim applied (issue 19)
+    "aero/alpha-rad", "aero/beta-rad",
+    "atmosphere/rho-slugs_ft3", "atmosphere/P-psf", "atmosphere/T-R", "atmosphere/a-fps",
+    "atmosphere/total-wind-north-fps", "atmosphere/total-wind-east-fps", "atmosphere/total-wind-down-fps",
+    "aero/coefficient/CL", "aero/coefficient/CD", "aero/coefficient/CY",
 )
+WIND_PROPERTIES = ("atmosphere/wind-north-fps", "atmosphere/wind-east-fps")
 COMMAND_PROPERTIES = ("fcs/alpha-cmd-rad", "fcs/alpha-cmd-initial-rad", "fcs/bank-cmd-rad",
                       "fcs/bank-rate-limit-rad_sec", "fcs/attitude-control-mode",
                       "fcs/rcs/roll-accel-rad_sec2", "fcs/rcs/attitude-deadband-rad",
                       "fcs/rcs/rate-deadband-rad_sec", "fcs/rcs/min-on-time-sec",
                       "fcs/gain/bank-k", "fcs/gain/beta-k")
-OTHER_PROPERTIES = ("inertia/mass-slugs", "position/lat-geod-rad", "position/geod-alt-ft", "position/epa-rad",
+OTHER_PROPERTIES = (*WIND_PROPERTIES, "atmosphere/delta-T", "atmosphere/SL-graded-delta-T",
+                    "inertia/mass-slugs", "position/lat-geod-rad", "position/geod-alt-ft", "position/epa-rad",
                     "aero/alpha-rad", "aero/beta-rad", "simulation/sim-time-sec")
 
 
@@ -165,9 +175,8 @@ class TruthSettings(StrictModel):
     guidance_period_s: float = Field(0.1, gt=0.0, le=2.0,
                                      description="guidance cycle (rounded to whole steps)")
     entry_interface: EntryInterface
-    atmosphere_delta_t_k: float = Field(0.0, ge=-100.0, le=100.0, allow_inf_nan=False,
-                                        description="temperature bias of the standard atmosphere, K "
-                                                    "(JSBSim atmosphere/delta-T; density scales by T/(T+ΔT))")
+    atmosphere: TruthAtmosphere = Field(default_factory=TruthAtmosphere,
+                                        description="the non-standard atmosphere flown (sim.truth_atmosphere)")
     alpha_schedule: AlphaSchedule
     bank: BankProfile
     end: EndCondition
@@ -175,6 +184,14 @@ class TruthSettings(StrictModel):
         "shaped", description="roll law: shaped (rate-limited, lagged bank command, continuous "
                               "loop) or rcs (jet-like on/off roll acceleration, truth.rcs)")
     rcs: RcsSettings = RcsSettings()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _renamed(cls, data):
+        if isinstance(data, dict) and "atmosphere_delta_t_k" in data:
+            raise ValueError("atmosphere_delta_t_k was renamed: use truth.atmosphere.delta_t_k "
+                             "(truth.atmosphere also has graded_delta_t_k and wind)")
+        return data
 
     @model_validator(mode="after")
     def _check(self):
@@ -215,6 +232,14 @@ _TRUTH_UNITS = {
     "alpha": ("rad", "angle of attack"),
     "beta": ("rad", "sideslip angle"),
     "bank": ("rad", "bank angle about the Earth-relative velocity vector"),
+    "rho": ("kg/m^3", "air density JSBSim flew"),
+    "pressure": ("Pa", "static pressure JSBSim flew"),
+    "temperature": ("K", "static temperature JSBSim flew"),
+    "sound_speed": ("m/s", "speed of sound JSBSim flew"),
+    "wind_ned": ("m/s", "wind JSBSim applied, local geodetic north, east, down"),
+    "cl": ("1", "lift coefficient JSBSim applied (aero/coefficient/CL)"),
+    "cd": ("1", "drag coefficient JSBSim applied (aero/coefficient/CD)"),
+    "cy": ("1", "side-force coefficient JSBSim applied (aero/coefficient/CY), wind axes"),
 }
 
 
@@ -236,6 +261,14 @@ class Truth:
     alpha: np.ndarray
     beta: np.ndarray
     bank: np.ndarray
+    rho: np.ndarray
+    pressure: np.ndarray
+    temperature: np.ndarray
+    sound_speed: np.ndarray
+    wind_ned: np.ndarray
+    cl: np.ndarray
+    cd: np.ndarray
+    cy: np.ndarray
 
     def to_h5(self, parent: h5py.Group) -> h5py.Group:
         """Write group ``/truth`` (every dataset with a ``units`` attribute)."""
@@ -525,11 +558,24 @@ def fly(scenario) -> Truth:
     node = pm.get_node
     fdm["fcs/bank-rate-limit-rad_sec"] = guidance.roll_rate_rad_s
     _set_attitude_control(fdm, s)
-    fdm["atmosphere/delta-T"] = 1.8 * s.atmosphere_delta_t_k          # Rankine
+    fdm["atmosphere/delta-T"] = 1.8 * s.atmosphere.delta_t_k          # Rankine
+    fdm["atmosphere/SL-graded-delta-T"] = 1.8 * s.atmosphere.graded_delta_t_k
+    wind = WindProfile(s.atmosphere.wind) if s.atmosphere.wind else None
+    set_wind_n, set_wind_e = (node(n).set_double_value for n in WIND_PROPERTIES)
+    get_alt = node("position/geod-alt-ft").get_double_value
+
+    def set_wind():
+        """The profile's wind at the present geodetic altitude into JSBSim (ft/s)."""
+        north, east = wind(get_alt() * FT_M)
+        set_wind_n(north / FT_M)
+        set_wind_e(east / FT_M)
     alpha0 = math.radians(ei.alpha_deg) if ei.alpha_deg is not None else None
     # The initial α follows the schedule at the initial Mach (two passes: Mach needs the IC).
     _set_initial_conditions(fdm, ei, alpha0 if alpha0 is not None else guidance.alpha(30.0))
     fdm.run_ic()
+    if wind is not None:        # the entry interface's wind (applied from the next run_ic on)
+        set_wind()
+        fdm.run_ic()
     if alpha0 is None:
         alpha0 = guidance.alpha(fdm["velocities/mach"])
         _set_initial_conditions(fdm, ei, alpha0)
@@ -541,7 +587,6 @@ def fly(scenario) -> Truth:
     set_alpha = node("fcs/alpha-cmd-rad").set_double_value
     set_bank = node("fcs/bank-cmd-rad").set_double_value
     get_mach = node("velocities/mach").get_double_value
-    get_alt = node("position/geod-alt-ft").get_double_value
     t0 = ei.time_s
     set_alpha(guidance.alpha(get_mach()))
     node("fcs/alpha-cmd-initial-rad").set_double_value(guidance.alpha(get_mach()))
@@ -551,7 +596,8 @@ def fly(scenario) -> Truth:
     mass_slugs = fdm["inertia/mass-slugs"]
 
     getters = [node(n).get_double_value for n in STATE_PROPERTIES]
-    (g0, g1, g2, g3, g4, g5, g6, g7, g8, g9, g10, g11, g12, g13, g14, g15, g16) = getters
+    (g0, g1, g2, g3, g4, g5, g6, g7, g8, g9, g10, g11, g12, g13, g14, g15, g16,
+     g17, g18, g19, g20, g21, g22, g23, g24, g25, g26, g27, g28) = getters
     raw = array("d")
     ext = raw.extend
     run = fdm.run
@@ -568,9 +614,12 @@ def fly(scenario) -> Truth:
     reached = False
     while k < n_max:
         for _ in range(cycle):       # the hot loop: one step, one read of the state
+            if wind is not None:
+                set_wind()
             run()
             ext((g0(), g1(), g2(), g3(), g4(), g5(), g6(), g7(), g8(), g9(),
-                 g10(), g11(), g12(), g13(), g14(), g15(), g16()))
+                 g10(), g11(), g12(), g13(), g14(), g15(), g16(),
+                 g17(), g18(), g19(), g20(), g21(), g22(), g23(), g24(), g25(), g26(), g27(), g28()))
         k += cycle
         t = t0 + k * dt
         mach, alt_ft = get_mach(), get_alt()
@@ -623,18 +672,27 @@ def _derive(data: np.ndarray, t: np.ndarray, frames: EarthFrames, mass_slugs: fl
     q_jsb_b, (sphi, cphi, sth, cth) = _attitude_jsb(X[14], X[15], X[16], lat, lam)
     C_m50_run = frames.C_m50_ecef(t[0])
     q_m50_b = _qmul(C_m50_run.as_quat(scalar_first=True), q_jsb_b.T)
-    # Earth-relative velocity in body axes (C_JSB_b from q_JSB_b): α, β, bank
+    # Earth-relative velocity in body axes (C_JSB_b from q_JSB_b): the bank about it; and the
+    # air-relative velocity (minus the recorded wind): α, β to check against JSBSim's
     w, x, y, z = q_jsb_b
+
+    def body(ux, uy, uz):
+        return ((1 - 2 * (y * y + z * z)) * ux + 2 * (x * y + w * z) * uy + 2 * (x * z - w * y) * uz,
+                2 * (x * y - w * z) * ux + (1 - 2 * (x * x + z * z)) * uy + 2 * (y * z + w * x) * uz,
+                2 * (x * z + w * y) * ux + 2 * (y * z - w * x) * uy + (1 - 2 * (x * x + y * y)) * uz)
+
     ux, uy, uz = vx + OMEGA_EARTH_RAD_S * ry, vy - OMEGA_EARTH_RAD_S * rx, vz
-    ub = (1 - 2 * (y * y + z * z)) * ux + 2 * (x * y + w * z) * uy + 2 * (x * z - w * y) * uz
-    vb = 2 * (x * y - w * z) * ux + (1 - 2 * (x * x + z * z)) * uy + 2 * (y * z + w * x) * uz
-    wb = 2 * (x * z + w * y) * ux + 2 * (y * z - w * x) * uy + (1 - 2 * (x * x + y * y)) * uz
+    ub, vb, wb = body(ux, uy, uz)
     uw = np.hypot(ub, wb)
     speed = np.hypot(uw, vb)
-    alpha = np.arctan2(wb, ub)
-    beta = np.arcsin(vb / speed)
     sa, ca, sb, cb = wb / uw, ub / uw, vb / speed, uw / speed
     bank = np.arctan2(sth * ca * sb + sphi * cth * cb - sa * sb * cphi * cth, sth * sa + ca * cphi * cth)
+    wind = np.einsum("nij,ni->nj", np.stack(_ned_axes(lat, lam), axis=1), data[:, 23:26] * FT_M)
+    ua, va, wa = body(ux - wind[:, 0], uy - wind[:, 1], uz - wind[:, 2])
+    alpha_air, beta_air = np.arctan2(wa, ua), np.arcsin(va / np.sqrt(ua * ua + va * va + wa * wa))
+    worst = max(np.max(np.abs(alpha_air - X[17])), np.max(np.abs(beta_air - X[18])))
+    if worst > 1e-8:
+        raise RuntimeError(f"α, β from the state and the recorded wind differ from JSBSim's by {worst:.3g} rad")
     return Truth(
         t=t,
         r_m50=C_m50_run.apply(r_jsb),
@@ -645,7 +703,10 @@ def _derive(data: np.ndarray, t: np.ndarray, frames: EarthFrames, mass_slugs: fl
         lat=lat, lon=lon, alt=alt,
         mach=X[12].copy(),
         qbar=X[13] * PSF_PA,
-        alpha=alpha, beta=beta, bank=bank,
+        alpha=X[17].copy(), beta=X[18].copy(), bank=bank,
+        rho=X[19] * SLUG_FT3_KG_M3, pressure=X[20] * PSF_PA, temperature=X[21] / 1.8,
+        sound_speed=X[22] * FT_M, wind_ned=np.ascontiguousarray(data[:, 23:26]) * FT_M,
+        cl=X[26].copy(), cd=X[27].copy(), cy=X[28].copy(),
     )
 
 
@@ -662,7 +723,5 @@ def _check_consistency(fdm, truth: Truth, t0: float, n: int, frames: EarthFrames
     err = (C_m50_b.inv() * Rotation.from_quat(truth.q_m50_body[-1], scalar_first=True)).magnitude()
     if err > 1e-9:
         raise RuntimeError(f"attitude rebuilt from Euler angles differs from Tec2b by {err:.3g} rad")
-    if abs(truth.alpha[-1] - fdm["aero/alpha-rad"]) > 1e-9 or abs(truth.beta[-1] - fdm["aero/beta-rad"]) > 1e-9:
-        raise RuntimeError("α, β derived from the state differ from JSBSim's aero/alpha-rad, aero/beta-rad")
     if abs(truth.lat[-1] - fdm["position/lat-geod-rad"]) > 1e-9:
         raise RuntimeError("geodetic latitude differs from JSBSim's")

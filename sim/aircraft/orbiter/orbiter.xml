@@ -596,74 +596,94 @@
   </flight_control>
 
   <aerodynamics>
+    <!-- The coefficients, named so that the truth records them (aero/coefficient/*) and
+         estimator.aero_database reads them; the axes below apply them. JSBSim evaluates
+         these functions first, with the alpha, Mach and qbar of this frame. -->
+    <function name="aero/coefficient/CD">
+      <description>Drag coefficient CD(alpha deg, Mach)</description>
+      <table>
+        <independentVar lookup="row"> aero/alpha-deg </independentVar>
+        <independentVar lookup="column"> velocities/mach </independentVar>
+        <tableData>
+                0.3      0.8      1.2      2.0      3.0      5.0     10.0     20.0     30.0
+       -10.0   0.1107   0.1107   0.1582   0.1266   0.0966   0.0941   0.0941   0.0941   0.0941
+         0.0   0.0350   0.0350   0.1041   0.0909   0.0733   0.0800   0.0800   0.0800   0.0800
+         5.0   0.0539   0.0539   0.1170   0.0987   0.0776   0.0818   0.0818   0.0818   0.0818
+        10.0   0.1107   0.1107   0.1582   0.1266   0.0966   0.0941   0.0941   0.0941   0.0941
+        15.0   0.2054   0.2054   0.2312   0.1810   0.1386   0.1268   0.1268   0.1268   0.1268
+        20.0   0.3345   0.3345   0.3366   0.2660   0.2100   0.1880   0.1880   0.1880   0.1880
+        25.0   0.4702   0.4702   0.4583   0.3757   0.3118   0.2838   0.2838   0.2838   0.2838
+        30.0   0.6061   0.6061   0.5934   0.5102   0.4458   0.4175   0.4175   0.4175   0.4175
+        35.0   0.7422   0.7422   0.7421   0.6696   0.6124   0.5895   0.5895   0.5895   0.5895
+        40.0   0.8786   0.8786   0.9034   0.8523   0.8093   0.7971   0.7971   0.7971   0.7971
+        45.0   1.0152   1.0152   1.0753   1.0545   1.0317   1.0346   1.0346   1.0346   1.0346
+        50.0   1.1520   1.1520   1.2549   1.2708   1.2725   1.2937   1.2937   1.2937   1.2937
+        60.0   1.4263   1.4263   1.6222   1.7178   1.7726   1.8337   1.8337   1.8337   1.8337
+        </tableData>
+      </table>
+    </function>
+
+    <function name="aero/coefficient/CL">
+      <description>Lift coefficient CL(alpha deg, Mach)</description>
+      <table>
+        <independentVar lookup="row"> aero/alpha-deg </independentVar>
+        <independentVar lookup="column"> velocities/mach </independentVar>
+        <tableData>
+                0.3      0.8      1.2      2.0      3.0      5.0     10.0     20.0     30.0
+       -10.0  -0.5200  -0.5200  -0.3640  -0.2303  -0.1411  -0.0742  -0.0742  -0.0742  -0.0742
+         0.0   0.0000   0.0000   0.0000   0.0000   0.0000   0.0000   0.0000   0.0000   0.0000
+         5.0   0.2600   0.2600   0.1756   0.1033   0.0551   0.0189   0.0189   0.0189   0.0189
+        10.0   0.5200   0.5200   0.3640   0.2303   0.1411   0.0742   0.0742   0.0742   0.0742
+        15.0   0.7800   0.7800   0.5636   0.3781   0.2545   0.1618   0.1618   0.1618   0.1618
+        20.0   0.9440   0.9440   0.7098   0.5090   0.3752   0.2748   0.2748   0.2748   0.2748
+        25.0   0.9640   0.9640   0.7682   0.6004   0.4886   0.4047   0.4047   0.4047   0.4047
+        30.0   0.9840   0.9840   0.8290   0.6962   0.6077   0.5413   0.5413   0.5413   0.5413
+        35.0   1.0040   1.0040   0.8884   0.7893   0.7233   0.6737   0.6737   0.6737   0.6737
+        40.0   1.0240   1.0240   0.9425   0.8727   0.8262   0.7913   0.7913   0.7913   0.7913
+        45.0   1.0440   1.0440   0.9880   0.9399   0.9079   0.8839   0.8839   0.8839   0.8839
+        50.0   1.0640   1.0640   1.0217   0.9854   0.9612   0.9430   0.9430   0.9430   0.9430
+        60.0   1.1040   1.1040   1.0457   0.9958   0.9625   0.9375   0.9375   0.9375   0.9375
+        </tableData>
+      </table>
+    </function>
+
+    <function name="aero/coefficient/CY">
+      <description>Side-force coefficient CYbeta beta, CYbeta = -0.9 /rad</description>
+      <product>
+        <property> aero/beta-rad </property>
+        <value> -0.9 </value>
+      </product>
+    </function>
+
     <axis name="DRAG">
       <function name="aero/force/drag">
-        <description>Drag: qbar S CD(alpha, Mach)</description>
+        <description>Drag: qbar S CD</description>
         <product>
           <property> aero/qbar-psf </property>
           <property> metrics/Sw-sqft </property>
-          <table>
-            <independentVar lookup="row"> aero/alpha-deg </independentVar>
-            <independentVar lookup="column"> velocities/mach </independentVar>
-            <tableData>
-                    0.3      0.8      1.2      2.0      3.0      5.0     10.0     20.0     30.0
-           -10.0   0.1107   0.1107   0.1582   0.1266   0.0966   0.0941   0.0941   0.0941   0.0941
-             0.0   0.0350   0.0350   0.1041   0.0909   0.0733   0.0800   0.0800   0.0800   0.0800
-             5.0   0.0539   0.0539   0.1170   0.0987   0.0776   0.0818   0.0818   0.0818   0.0818
-            10.0   0.1107   0.1107   0.1582   0.1266   0.0966   0.0941   0.0941   0.0941   0.0941
-            15.0   0.2054   0.2054   0.2312   0.1810   0.1386   0.1268   0.1268   0.1268   0.1268
-            20.0   0.3345   0.3345   0.3366   0.2660   0.2100   0.1880   0.1880   0.1880   0.1880
-            25.0   0.4702   0.4702   0.4583   0.3757   0.3118   0.2838   0.2838   0.2838   0.2838
-            30.0   0.6061   0.6061   0.5934   0.5102   0.4458   0.4175   0.4175   0.4175   0.4175
-            35.0   0.7422   0.7422   0.7421   0.6696   0.6124   0.5895   0.5895   0.5895   0.5895
-            40.0   0.8786   0.8786   0.9034   0.8523   0.8093   0.7971   0.7971   0.7971   0.7971
-            45.0   1.0152   1.0152   1.0753   1.0545   1.0317   1.0346   1.0346   1.0346   1.0346
-            50.0   1.1520   1.1520   1.2549   1.2708   1.2725   1.2937   1.2937   1.2937   1.2937
-            60.0   1.4263   1.4263   1.6222   1.7178   1.7726   1.8337   1.8337   1.8337   1.8337
-            </tableData>
-          </table>
+          <property> aero/coefficient/CD </property>
         </product>
       </function>
     </axis>
 
     <axis name="SIDE">
       <function name="aero/force/side">
-        <description>Side force: qbar S CYbeta beta, CYbeta = -0.9 /rad</description>
+        <description>Side force: qbar S CY</description>
         <product>
           <property> aero/qbar-psf </property>
           <property> metrics/Sw-sqft </property>
-          <property> aero/beta-rad </property>
-          <value> -0.9 </value>
+          <property> aero/coefficient/CY </property>
         </product>
       </function>
     </axis>
 
     <axis name="LIFT">
       <function name="aero/force/lift">
-        <description>Lift: qbar S CL(alpha, Mach)</description>
+        <description>Lift: qbar S CL</description>
         <product>
           <property> aero/qbar-psf </property>
           <property> metrics/Sw-sqft </property>
-          <table>
-            <independentVar lookup="row"> aero/alpha-deg </independentVar>
-            <independentVar lookup="column"> velocities/mach </independentVar>
-            <tableData>
-                    0.3      0.8      1.2      2.0      3.0      5.0     10.0     20.0     30.0
-           -10.0  -0.5200  -0.5200  -0.3640  -0.2303  -0.1411  -0.0742  -0.0742  -0.0742  -0.0742
-             0.0   0.0000   0.0000   0.0000   0.0000   0.0000   0.0000   0.0000   0.0000   0.0000
-             5.0   0.2600   0.2600   0.1756   0.1033   0.0551   0.0189   0.0189   0.0189   0.0189
-            10.0   0.5200   0.5200   0.3640   0.2303   0.1411   0.0742   0.0742   0.0742   0.0742
-            15.0   0.7800   0.7800   0.5636   0.3781   0.2545   0.1618   0.1618   0.1618   0.1618
-            20.0   0.9440   0.9440   0.7098   0.5090   0.3752   0.2748   0.2748   0.2748   0.2748
-            25.0   0.9640   0.9640   0.7682   0.6004   0.4886   0.4047   0.4047   0.4047   0.4047
-            30.0   0.9840   0.9840   0.8290   0.6962   0.6077   0.5413   0.5413   0.5413   0.5413
-            35.0   1.0040   1.0040   0.8884   0.7893   0.7233   0.6737   0.6737   0.6737   0.6737
-            40.0   1.0240   1.0240   0.9425   0.8727   0.8262   0.7913   0.7913   0.7913   0.7913
-            45.0   1.0440   1.0440   0.9880   0.9399   0.9079   0.8839   0.8839   0.8839   0.8839
-            50.0   1.0640   1.0640   1.0217   0.9854   0.9612   0.9430   0.9430   0.9430   0.9430
-            60.0   1.1040   1.1040   1.0457   0.9958   0.9625   0.9375   0.9375   0.9375   0.9375
-            </tableData>
-          </table>
+          <property> aero/coefficient/CL </property>
         </product>
       </function>
     </axis>
