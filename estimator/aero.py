@@ -48,9 +48,10 @@ class AeroOptions(BaseModel):
 
     atmosphere: str = Field("standard", description="standard, truth or the path of a profile CSV")
     qbar_min_pa: float = Field(1000.0, ge=0.0, description="statistics over samples with q̄ at least this")
-    accel_sigma_mg: float = Field(0.5, ge=0.0, description="1σ per axis of the equivalent strapdown "
-                                  "specific force (sts1_nominal: 0.87 mg 3-axis rms, bet run --json "
-                                  "strapdown.accel_rms_mg, ÷ √3)")
+    accel_sigma_mg: float | None = Field(None, ge=0.0, description="1σ per axis of the equivalent "
+                                         "strapdown specific force; default (bet run, bet aero on a run "
+                                         "file): from the platform's velocity quantum, downlist interval "
+                                         "and accelerometer noise (accel_sigma_from_platform)")
     density_sigma_rel: list[tuple[float, float]] = Field(default_factory=lambda: [tuple(r) for r in DEFAULT_DENSITY_SIGMA])
     temperature_sigma_k: list[tuple[float, float]] = Field(default_factory=lambda: [tuple(r) for r in DEFAULT_TEMPERATURE_SIGMA])
     wind_sigma_mps: list[tuple[float, float]] = Field(default_factory=lambda: [tuple(r) for r in DEFAULT_WIND_SIGMA])
@@ -59,6 +60,26 @@ class AeroOptions(BaseModel):
 
     def sigma(self) -> AtmosphereSigma:
         return AtmosphereSigma(self.density_sigma_rel, self.temperature_sigma_k, self.wind_sigma_mps)
+
+
+def spline_derivative_noise_gain() -> float:
+    """σ of an interpolating cubic spline's derivative at its knots per unit white noise on the
+    knot values, knots 1 apart (de Boor, *A Practical Guide to Splines*: interior knot slopes
+    m solve m_i−1 + 4 m_i + m_i+1 = 3 (y_i+1 − y_i−1)/h, so m(ω) = 6i sin ω/(4 + 2 cos ω)·y(ω));
+    ≈ 1.180 (a finite not-a-knot spline of white noise measures 1.196)."""
+    from scipy.integrate import quad
+    var, _ = quad(lambda w: (6.0 * np.sin(w) / (4.0 + 2.0 * np.cos(w))) ** 2, 0.0, np.pi)
+    return float(np.sqrt(var / np.pi))
+
+
+def accel_sigma_from_platform(velocity_quantum_mps: float, downlist_interval_s: float,
+                              accel_noise_ug: float) -> float:
+    """1σ per axis (mg) of the derived specific force at the downlist instants: the velocity
+    count's quantization (uniform, q/√12) through the spline's derivative gain, and the
+    accelerometer noise (1-s average σ), root-sum-squared. Spline truncation and the
+    attitude's share are left out (stated; bet run's σ-ratio shows what they add)."""
+    quant = spline_derivative_noise_gain() * velocity_quantum_mps / np.sqrt(12.0) / downlist_interval_s
+    return float(np.hypot(quant, accel_noise_ug * 1e-6 * G0) / (1e-3 * G0))
 
 
 def options_from(fields: dict) -> AeroOptions:
@@ -145,6 +166,8 @@ def analyse(t, r_m50, v_m50, q_m50_body, P, f_body, frames, atmosphere, database
             plus, minus = chain(**{key: h * unit[k]}), chain(**{key: -h * unit[k]})
             J_state[:, :, block + k] = (plus - minus) / (2 * h)
     var = np.einsum("eoi,eij,eoj->eo", J_state, P, J_state)
+    if options.accel_sigma_mg is None:
+        raise InputError("aero.accel_sigma_mg: not set (and no platform data to derive it from)")
     sigma_f = options.accel_sigma_mg * 1e-3 * G0
     for k in range(3):
         h = STEPS["f"]

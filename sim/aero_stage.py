@@ -28,8 +28,21 @@ def truth_atmosphere(truth) -> TruthAtmosphere:
     return TruthAtmosphere(truth.t, truth.rho, truth.pressure, truth.temperature, truth.sound_speed, truth.wind_ned)
 
 
-def run_stage(options: AeroOptions, truth, estimate, strapdown, frames) -> tuple[AeroResult, dict]:
+def resolve(options: AeroOptions, scenario) -> AeroOptions:
+    """``aero.accel_sigma_mg`` from the scenario's platform when unset (sim.estimation's
+    rule: the filter is told what the sensors are)."""
+    if options.accel_sigma_mg is not None:
+        return options
+    from estimator.aero import accel_sigma_from_platform
+    imu = scenario.sensors.platform_imu
+    sigma = accel_sigma_from_platform(imu.velocity_quantum_cm_s * 1e-2, 1.0 / imu.downlist_rate_hz,
+                                      imu.accel_noise_ug)
+    return options.model_copy(update={"accel_sigma_mg": sigma})
+
+
+def run_stage(scenario, truth, estimate, strapdown, frames) -> tuple[AeroResult, dict]:
     """The stage on a run in memory: (result, the summary's ``aero`` block)."""
+    options = resolve(scenario.aero, scenario)
     atm = truth_atmosphere(truth) if options.atmosphere == "truth" else source(options.atmosphere, options.sigma())
     t = estimate.t
     f_b = np.stack([np.interp(t, strapdown.t, strapdown.f_body[:, k]) for k in range(3)], axis=-1)
@@ -50,13 +63,17 @@ def command(args) -> int:
     import yaml
 
     from estimator.aero import options_from
-    fields = {}
+    fields, scenario = {}, None
     with open_h5(args.file) as f:
-        if "scenario_yaml" in f.attrs:        # the run's aero section (its stated σ)
-            fields = dict((yaml.safe_load(str(f.attrs["scenario_yaml"])) or {}).get("aero") or {})
+        if "scenario_yaml" in f.attrs:        # the run's aero section (its stated σ) and sensors
+            from sim.scenario import Scenario
+            scenario = Scenario.model_validate(yaml.safe_load(str(f.attrs["scenario_yaml"])))
+            fields = scenario.aero.model_dump()
     if args.atmosphere:
         fields["atmosphere"] = args.atmosphere
     options = options_from(fields)
+    if scenario is not None:
+        options = resolve(options, scenario)
     db = database(str(args.vehicle)) if args.vehicle else database()
     try:
         with open_h5(args.file) as f:

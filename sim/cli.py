@@ -335,6 +335,10 @@ def cmd_montecarlo(args) -> int:
               + f"; average NEES in its 95 % band at {stats['nees_in_band_fraction']:.1%} of the epochs")
         print(f"BET tracked-arc position rms: mean {b['tracked_pos_rms_m']['mean']:.2f} m, "
               f"p95 {b['tracked_pos_rms_m']['p95']:.2f} m; whole entry mean {b['pos_rms_m']['mean']:.1f} m")
+        if "aero" in stats:
+            a = stats["aero"]
+            print(f"aero ({a['atmosphere']}): σ-ratio C_D {a['sigma_ratio']['cd']:.3f}, ρ {a['sigma_ratio']['rho']:.3f}; "
+                  f"C_D rms mean {a['cd_rel_rms']['mean']:.3%}, ρ from drag {a['rho_rel_rms']['mean']:.3%}")
     return 0
 
 

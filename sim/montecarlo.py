@@ -4,7 +4,7 @@ Run k is the scenario with seed s_k = :func:`run_seed` (master seed, k): every s
 error, the radar noise and the a-priori state are drawn anew from it (their own streams,
 ``sim.sensors.seeds``, ``sim.estimation.prior_seed``), so ``bet run SCENARIO --set
 seed=s_k`` reproduces run k alone. With ``montecarlo.disperse`` the entry state and/or the
-atmosphere's temperature bias are drawn too (stream 4 of s_k) and JSBSim flies per run
+atmosphere (its two temperature offsets and a wind offset, truth.atmosphere) are drawn too (stream 4 of s_k) and JSBSim flies per run
 (``bet montecarlo … --run K`` reproduces it); otherwise the truth is flown once and
 shared with the workers.
 
@@ -60,7 +60,10 @@ class MonteCarloSettings(StrictModel):
     entry_heading_deg: float = Field(0.05, ge=0.0)
     entry_latitude_deg: float = Field(0.02, ge=0.0)
     entry_longitude_deg: float = Field(0.02, ge=0.0)
-    atmosphere_delta_t_k: float = Field(5.0, ge=0.0, description="1σ of the temperature bias")
+    atmosphere_delta_t_k: float = Field(5.0, ge=0.0, description="1σ of truth.atmosphere.delta_t_k")
+    atmosphere_graded_delta_t_k: float = Field(5.0, ge=0.0, description="1σ of truth.atmosphere.graded_delta_t_k")
+    atmosphere_wind_mps: float = Field(10.0, ge=0.0, description="1σ per axis (north, east) of one offset "
+                                       "added to every row of truth.atmosphere.wind")
 
 
 # ------------------------------------------------------------------------- one run
@@ -79,7 +82,7 @@ def run_scenario(scenario, k: int):
     data["seed"] = seed
     if mc.disperse:
         rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(4,)))
-        z = rng.standard_normal(7)           # always drawn: a term's σ never shifts another's draw
+        z = rng.standard_normal(10)          # always drawn: a term's σ never shifts another's draw
         ei = data["truth"]["entry_interface"]
         if "entry_state" in mc.disperse:
             ei["altitude_m"] += mc.entry_altitude_m * z[0]
@@ -89,7 +92,11 @@ def run_scenario(scenario, k: int):
             ei["latitude_deg"] += mc.entry_latitude_deg * z[4]
             ei["longitude_deg"] += mc.entry_longitude_deg * z[5]
         if "atmosphere" in mc.disperse:
-            data["truth"]["atmosphere_delta_t_k"] += mc.atmosphere_delta_t_k * z[6]
+            atm = data["truth"]["atmosphere"]
+            atm["delta_t_k"] += mc.atmosphere_delta_t_k * z[6]
+            atm["graded_delta_t_k"] += mc.atmosphere_graded_delta_t_k * z[7]
+            atm["wind"] = [[h, n + mc.atmosphere_wind_mps * z[8], e + mc.atmosphere_wind_mps * z[9]]
+                           for h, n, e in atm["wind"]]
     return type(scenario).model_validate(data)
 
 
@@ -278,6 +285,10 @@ def statistics(records: list[dict]) -> dict:
         summaries = [json.loads(r["summary_json"]) for r in records]
         keys = [k for k, v in summaries[0][name].items() if isinstance(v, (int, float)) or v is None]
         out_json[name] = {k: _percentiles([s[name].get(k) for s in summaries]) for k in keys}
+    from sim.aero_score import montecarlo_statistics
+    aero = montecarlo_statistics(summaries)
+    if aero is not None:
+        out_json["aero"] = aero
     out_json["nees_band"] = [float(lo), float(hi)]
     out_json["epochs"] = int(len(grid))
     return {"json": out_json, "arrays": arrays}

@@ -103,7 +103,7 @@ def execute(scenario: Scenario, truth: Truth | None = None) -> RunResult:
         summary.update(estimate_summary(est, truth, sd, sensors.errors.get("platform_imu", {}), true_bias))
         mark = time.perf_counter()
         from sim.aero_stage import run_stage
-        aero, summary["aero"] = run_stage(scenario.aero, truth, est, sd,
+        aero, summary["aero"] = run_stage(scenario, truth, est, sd,
                                           EarthFrames(scenario.epoch_utc, scenario.dut1_s))
         clock["aero_s"] = time.perf_counter() - mark
         unit = preferred_unit(sd)
