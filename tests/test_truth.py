@@ -129,6 +129,16 @@ def _roll_starts(truth, times, threshold_deg_s=1.0):
     return np.array(starts)
 
 
+def _fcs_bank(scenario, truth):
+    """μ as the vehicle's FCS computes it: Euler angles (local geodetic NED) with JSBSim's α, β."""
+    frames = EarthFrames(scenario.epoch_utc, scenario.dut1_s)
+    n, e, d = _ned_axes(truth.lat, truth.lon)
+    C_ecef_b = frames.C_m50_ecef(truth.t).inv() * Rotation.from_quat(truth.q_m50_body, scalar_first=True)
+    C_ned_b = Rotation.from_matrix(np.stack([n, e, d], axis=-1)).inv() * C_ecef_b
+    psi, theta, phi = C_ned_b.as_euler("ZYX").T
+    return bank_from_euler(phi, theta, truth.alpha, truth.beta)
+
+
 def test_reversals_start_on_schedule_and_alpha_tracks(sts1_truth):
     scenario, truth = sts1_truth
     guidance = Guidance(scenario.truth.alpha_schedule, scenario.truth.bank)
@@ -148,7 +158,9 @@ def test_reversals_start_on_schedule_and_alpha_tracks(sts1_truth):
     for T in rolls:
         outside &= ~((truth.t >= T) & (truth.t < T + 40.0))
     alpha_err = np.degrees(np.abs(truth.alpha - guidance.alpha(truth.mach)))
-    bank_err = np.degrees(np.abs(truth.bank - guidance.bank(truth.t)))
+    # the FCS flies the bank of its Stevens & Lewis formula with JSBSim's (air-relative) α, β;
+    # truth.bank is about the Earth-relative velocity (they differ by the wind's share)
+    bank_err = np.degrees(np.abs(_fcs_bank(scenario, truth) - guidance.bank(truth.t)))
     print(f"|α − α_cmd| outside reversals: max {alpha_err[outside].max():.3f}°; "
           f"|μ − μ_cmd| max {bank_err[outside & (truth.t > rolls[0])].max():.3f}°")
     assert alpha_err[outside].max() <= 1.0
@@ -158,7 +170,8 @@ def test_reversals_start_on_schedule_and_alpha_tracks(sts1_truth):
 def test_bank_is_the_rotation_about_the_earth_relative_velocity(sts1_truth):
     """The truth bank (the FCS's Stevens & Lewis formula from Euler angles and α, β) equals the
     geometric wind-axis bank built from the truth attitude, position and velocity; α and β
-    agree with the body-axis Earth-relative velocity."""
+    (JSBSim's) agree with the body-axis air-relative velocity: Earth-relative minus the
+    recorded wind."""
     scenario, truth = sts1_truth
     frames = EarthFrames(scenario.epoch_utc, scenario.dut1_s)
     k = slice(None, None, 97)
@@ -168,13 +181,18 @@ def test_bank_is_the_rotation_about_the_earth_relative_velocity(sts1_truth):
     C_ecef_b = frames.C_m50_ecef(t).inv() * Rotation.from_quat(truth.q_m50_body[k], scalar_first=True)
     mu = bank_about_velocity(v_ecef, C_ecef_b.apply([0.0, 1.0, 0.0]), d)
     np.testing.assert_allclose(mu, truth.bank[k], atol=1e-9)
-    u, v, w = C_ecef_b.inv().apply(v_ecef).T
+    wind = truth.wind_ned[k]
+    assert np.abs(wind[:, :2]).max() > 5.0                       # the default profile blows
+    u, v, w = C_ecef_b.inv().apply(v_ecef - (wind[:, :1] * n + wind[:, 1:2] * e + wind[:, 2:] * d)).T
     np.testing.assert_allclose(np.arctan2(w, u), truth.alpha[k], atol=1e-10)
     np.testing.assert_allclose(np.arcsin(v / np.sqrt(u * u + v * v + w * w)), truth.beta[k], atol=1e-10)
-    # and the explicit formula with Euler angles recomputed from the truth matrices
+    # and the explicit formula with Euler angles recomputed from the truth matrices, with the
+    # Earth-relative α, β
+    u, v, w = C_ecef_b.inv().apply(v_ecef).T
+    alpha, beta = np.arctan2(w, u), np.arcsin(v / np.sqrt(u * u + v * v + w * w))
     C_ned_b = Rotation.from_matrix(np.stack([n, e, d], axis=-1)).inv() * C_ecef_b
     psi, theta, phi = C_ned_b.as_euler("ZYX").T
-    np.testing.assert_allclose(bank_from_euler(phi, theta, truth.alpha[k], truth.beta[k]), mu, atol=1e-9)
+    np.testing.assert_allclose(bank_from_euler(phi, theta, alpha, beta), mu, atol=1e-9)
 
 
 def test_two_runs_are_bit_identical(sts1_truth):
@@ -266,7 +284,7 @@ def test_rcs_flies_the_same_entry_and_follows_the_bank(rcs_truth, sts1_truth):
     assert np.arccos(min(cosd, 1.0)) * 6371.0 < 50.0
     # outside the rolls the bank stays within the attitude deadband plus the edge of the
     # phase plane (the desired rate rises as 1 s⁻¹ × the excess, so a jet fires ~0.1–0.3° out)
-    err = np.degrees(np.abs(truth.bank - guidance.bank(truth.t)))
+    err = np.degrees(np.abs(_fcs_bank(scenario, truth) - guidance.bank(truth.t)))
     outside = ~np.any([(truth.t >= T) & (truth.t < T + 40.0) for T in rolls], axis=0)
     tol = scenario.truth.rcs.attitude_deadband_deg + 0.5
     print(f"|μ − μ_cmd| outside rolls: max {err[outside].max():.3f}° (tolerance {tol:.2f}°)")
