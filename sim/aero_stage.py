@@ -78,8 +78,9 @@ def command(args) -> int:
     try:
         with open_h5(args.file) as f:
             result = aero_from_file(f, db, options, args.formulation)
-            summary = aero_summary(result, Truth.from_h5(f), options.qbar_min_pa) if "truth" in f else {
-                "atmosphere": result.atmosphere, "qbar_min_pa": options.qbar_min_pa}
+            truth = Truth.from_h5(f) if "truth" in f else None
+            summary = (aero_summary(result, truth, options.qbar_min_pa) if truth is not None and truth.cl is not None
+                       else {"atmosphere": result.atmosphere, "qbar_min_pa": options.qbar_min_pa})
     except InputError as exc:
         text = str(exc)          # a profile's or vehicle file's own error names that file
         named = text.startswith((str(args.file), str(args.atmosphere), str(args.vehicle), "atmosphere"))

@@ -153,6 +153,8 @@ def make_figures(results: str | Path, outdir: str | Path, gap_s: tuple[float, fl
         out += paper_figures(results, outdir, gap_s, window_s)
     if formulations:
         out += estimate_figures(results, outdir)
+        from sim.report_aero import aero_figures
+        out += aero_figures(results, outdir)
     return out
 
 

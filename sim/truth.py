@@ -242,6 +242,9 @@ _TRUTH_UNITS = {
     "cy": ("1", "side-force coefficient JSBSim applied (aero/coefficient/CY), wind axes"),
 }
 
+AIR_FIELDS = ("rho", "pressure", "temperature", "sound_speed", "wind_ned", "cl", "cd", "cy")
+"""Truth fields recorded since issue 19 (all present or none)."""
+
 
 @dataclass
 class Truth:
@@ -261,19 +264,23 @@ class Truth:
     alpha: np.ndarray
     beta: np.ndarray
     bank: np.ndarray
-    rho: np.ndarray
-    pressure: np.ndarray
-    temperature: np.ndarray
-    sound_speed: np.ndarray
-    wind_ned: np.ndarray
-    cl: np.ndarray
-    cd: np.ndarray
-    cy: np.ndarray
+    # the atmosphere, wind and coefficients JSBSim flew (AIR_FIELDS): None in a synthetic
+    # truth or a file written before they were recorded
+    rho: np.ndarray | None = None
+    pressure: np.ndarray | None = None
+    temperature: np.ndarray | None = None
+    sound_speed: np.ndarray | None = None
+    wind_ned: np.ndarray | None = None
+    cl: np.ndarray | None = None
+    cd: np.ndarray | None = None
+    cy: np.ndarray | None = None
 
     def to_h5(self, parent: h5py.Group) -> h5py.Group:
         """Write group ``/truth`` (every dataset with a ``units`` attribute)."""
         g = parent.require_group("truth")
         for f in fields(self):
+            if getattr(self, f.name) is None:
+                continue
             units, description = _TRUTH_UNITS[f.name]
             attrs = {"description": description} if description else {}
             if f.name == "q_m50_body":
@@ -286,7 +293,8 @@ class Truth:
         """Read ``/truth``; :class:`InputError` naming the file, dataset and sample if a dataset
         is missing, not numeric, of another length than ``t``, not finite, or ``t`` not increasing."""
         g = read_group(parent, "truth")
-        data = {f.name: read_array(g, f.name) for f in fields(cls)}
+        data = {f.name: read_array(g, f.name) for f in fields(cls)
+                if f.name not in AIR_FIELDS or AIR_FIELDS[0] in g}
         fname = parent.file.filename
         n = len(data["t"]) if data["t"].ndim == 1 else -1
         if n < 2:

@@ -263,3 +263,11 @@ def test_old_atmosphere_field_is_refused_with_a_pointer(capsys):
     assert main(["validate", str(STS1_NOMINAL), "--set", "truth.atmosphere_delta_t_k=3"]) == 2
     err = capsys.readouterr().err
     assert "truth.atmosphere.delta_t_k" in err and len(err.strip().splitlines()) == 1
+
+
+def test_report_has_the_aerodynamicist_figures(run_file, tmp_path):
+    from sim.report_aero import aero_figures
+    path, _ = run_file
+    names = sorted(p.name for p in aero_figures(path, tmp_path))
+    assert names == ["aero_coefficients_hybrid.png", "aero_density_hybrid.png", "aero_errors_hybrid.png"]
+    assert all((tmp_path / n).stat().st_size > 20_000 for n in names)
