@@ -17,6 +17,21 @@ def _selection(res) -> np.ndarray:
     return res.values["qbar"] >= qmin
 
 
+def _true_coefficients(t, truth) -> dict:
+    """The coefficients JSBSim applied, at the times ``t`` (linear in time)."""
+    true = {"cl": np.interp(t, truth.t, truth.cl), "cd": np.interp(t, truth.t, truth.cd)}
+    true["ld"] = true["cl"] / true["cd"]
+    return true
+
+
+def _finish(fig, axes, xlabel: str, title: str, legend_loc: str):
+    axes[0].legend(fontsize=8, loc=legend_loc)
+    axes[-1].set_xlabel(xlabel)
+    axes[0].set_title(title)
+    fig.tight_layout()
+    return fig
+
+
 def coefficients_figure(res, truth=None):
     import matplotlib.pyplot as plt
     sel = _selection(res)
@@ -24,31 +39,26 @@ def coefficients_figure(res, truth=None):
     fig, axes = plt.subplots(3, 1, figsize=(9, 10), sharex=True)
     db = {"cl": res.database["CL"][sel], "cd": res.database["CD"][sel]}
     db["ld"] = db["cl"] / db["cd"]
+    true = _true_coefficients(res.t[sel], truth) if truth is not None else None
     for ax, name, label in zip(axes, ("cl", "cd", "ld"), ("C_L", "C_D", "L/D")):
         v, s = res.values[name][sel], res.sigma[name][sel]
         ax.fill_between(mach, v - 3 * s, v + 3 * s, color="tab:blue", alpha=0.25, lw=0, label="±3σ")
         ax.plot(mach, v, color="tab:blue", lw=0.8, label=f"from the BET ({res.atmosphere} atmosphere)")
         ax.plot(mach, db[name], color="k", lw=0.8, ls="--", label="database at the estimated α, Mach")
         if truth is not None:
-            tv = np.interp(res.t[sel], truth.t, truth.cl if name == "cl" else truth.cd if name == "cd"
-                           else truth.cl / truth.cd)
-            ax.plot(mach, tv, color="tab:red", lw=0.6, label="truth (JSBSim applied)")
+            ax.plot(mach, true[name], color="tab:red", lw=0.6, label="truth (JSBSim applied)")
         ax.set_ylabel(f"${label}$" if name != "ld" else "L/D")
         ax.grid(True, alpha=0.3)
-    axes[0].legend(fontsize=8, loc="best")
     axes[-1].set_xscale("log")
-    axes[-1].set_xlabel("Mach (estimated)")
-    axes[0].set_title(f"Aerodynamic coefficients against Mach, /aero/{res.formulation}, q̄ ≥ qbar_min_pa")
-    fig.tight_layout()
-    return fig
+    return _finish(fig, axes, "Mach (estimated)",
+                   f"Aerodynamic coefficients against Mach, /aero/{res.formulation}, q̄ ≥ qbar_min_pa", "best")
 
 
 def errors_figure(res, truth):
     import matplotlib.pyplot as plt
     sel = _selection(res)
     t = res.t[sel]
-    true = {"cl": np.interp(t, truth.t, truth.cl), "cd": np.interp(t, truth.t, truth.cd)}
-    true["ld"] = true["cl"] / true["cd"]
+    true = _true_coefficients(t, truth)
     fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
     for ax, name, label in zip(axes, ("cl", "cd", "ld"), ("C_L", "C_D", "L/D")):
         err = 100 * (res.values[name][sel] / true[name] - 1)
@@ -60,11 +70,8 @@ def errors_figure(res, truth):
         ax.text(0.01, 0.95, f"rms {rms:.3f} %", transform=ax.transAxes, va="top", fontsize=9,
                 bbox=dict(boxstyle="round", fc="white", alpha=0.85))
         ax.grid(True, alpha=0.3)
-    axes[0].legend(fontsize=8, loc="upper right")
-    axes[-1].set_xlabel("Time, s past epoch")
-    axes[0].set_title(f"Coefficient errors against the truth ({res.atmosphere} atmosphere)")
-    fig.tight_layout()
-    return fig
+    return _finish(fig, axes, "Time, s past epoch",
+                   f"Coefficient errors against the truth ({res.atmosphere} atmosphere)", "upper right")
 
 
 def density_figure(res, truth):
