@@ -100,7 +100,8 @@ def test_images_exist_and_decode(reports, kind):
     assert index.name == "index.html" and index.is_file()
     page = _page(index)
     expected = {"run": {"fig3.png", "fig4.png", "fig5.png", "fig6.png", "fig7.png", "fig8.png",
-                        "bet_errors_hybrid.png", "residuals_hybrid.png", "imu_redundancy.png"},
+                        "bet_errors_hybrid.png", "residuals_hybrid.png", "imu_redundancy.png",
+                        "aero_coefficients_hybrid.png", "aero_errors_hybrid.png", "aero_density_hybrid.png"},
                 "mc": {"mc_envelopes.png", "mc_nees.png"},
                 "sweep": {"sweep_rms.png"}}[kind]
     srcs = {img["src"] for img in page.images}

@@ -103,7 +103,8 @@ def test_results_file_holds_every_stage_with_units(run_json, run_file):
 def test_figures_are_written(run_json, run_file, tmp_path):
     assert main(["figures", str(run_file), "-o", str(tmp_path)]) == 0
     names = sorted(p.name for p in tmp_path.glob("*.png"))
-    assert names == sorted([f"fig{i}.png" for i in range(3, 9)] + ["bet_errors_hybrid.png", "residuals_hybrid.png"])
+    assert names == sorted([f"fig{i}.png" for i in range(3, 9)] + ["bet_errors_hybrid.png", "residuals_hybrid.png",
+                            "aero_coefficients_hybrid.png", "aero_errors_hybrid.png", "aero_density_hybrid.png"])
     assert all(p.stat().st_size > 10_000 for p in tmp_path.glob("*.png"))
 
 
