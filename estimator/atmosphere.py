@@ -6,8 +6,9 @@ wind (north, east) at a geodetic altitude and time, each with its stated 1σ.
   above 86 km). Chosen over ``ambiance``, which stops at 81 km below the entry interface
   (122 km), and over NRLMSISE-00 (``fluids`` has it too), which needs the date, place and
   solar indices and is the model of the upper layers, not of the 1976 standard an analyst
-  starts from. No wind. Evaluated once on a 50 m grid, then interpolated (T linear, p and
-  ρ log-linear: ≤ 1e-6 relative between nodes).
+  starts from. No wind. Evaluated once on a 50 m grid from −500 m to 200 km, then
+  interpolated (T linear, p and ρ log-linear: ≤ 1e-6 relative between nodes), held
+  constant beyond (a diverged BET still gets numbers, not an error).
 - ``profile``: a CSV of ``altitude_m, temperature_k, pressure_pa, density_kg_m3,
   wind_north_mps, wind_east_mps`` (a rawinsonde or a post-flight analysis): altitudes
   strictly increasing, spacing at most :data:`MAX_PROFILE_GAP_M`, every value finite and
@@ -78,15 +79,15 @@ ZERO_SIGMA = AtmosphereSigma([], [], [])
 class _Tabulated:
     """An atmosphere tabulated by altitude (T, wind linear; p, ρ log-linear)."""
 
-    def __init__(self, name, h, T, p, rho, wn, we, sigma: AtmosphereSigma, where: str):
-        self.name, self.sigma, self.where = name, sigma, where
+    def __init__(self, name, h, T, p, rho, wn, we, sigma: AtmosphereSigma, where: str, strict: bool):
+        self.name, self.sigma, self.where, self.strict = name, sigma, where, strict
         self.h, self.T, self.lp, self.lr, self.wn, self.we = h, T, np.log(p), np.log(rho), wn, we
 
     def __call__(self, t, alt) -> AtmosphereSample:
         alt = np.asarray(alt, float)
         lo, hi = self.h[0], self.h[-1]
         outside = (alt < lo - 1e-6) | (alt > hi + 1e-6)
-        if np.any(outside):
+        if self.strict and np.any(outside):
             a = alt[outside]
             raise InputError(f"{self.where}: covers {lo:g}–{hi:g} m, the trajectory reaches "
                              f"{a.min():.0f}–{a.max():.0f} m outside it")
@@ -107,7 +108,8 @@ def standard(sigma: AtmosphereSigma) -> _Tabulated:
     p = np.array([s.P for s in states])
     rho = np.array([s.rho for s in states])
     zero = np.zeros_like(h)
-    return _Tabulated("standard", h, T, p, rho, zero, zero, sigma, "atmosphere standard (fluids ATMOSPHERE_1976)")
+    return _Tabulated("standard", h, T, p, rho, zero, zero, sigma, "atmosphere standard (fluids ATMOSPHERE_1976)",
+                      strict=False)
 
 
 def profile(path: str | Path, sigma: AtmosphereSigma) -> _Tabulated:
@@ -148,7 +150,7 @@ def profile(path: str | Path, sigma: AtmosphereSigma) -> _Tabulated:
             raise InputError(f"{path}: row {line}: a gap in altitude coverage, {data[i - 1, 0]:g}–{data[i, 0]:g} m "
                              f"(at most {MAX_PROFILE_GAP_M:g} m between rows)")
     h, T, p, rho, wn, we = data.T
-    return _Tabulated("profile", h, T, p, rho, wn, we, sigma, f"{path}")
+    return _Tabulated("profile", h, T, p, rho, wn, we, sigma, f"{path}", strict=True)
 
 
 class TruthAtmosphere:
