@@ -266,7 +266,7 @@ def test_old_atmosphere_field_is_refused_with_a_pointer(capsys):
 
 
 def test_report_has_the_aerodynamicist_figures(run_file, tmp_path):
-    from sim.report_aero import aero_figures
+    from sim.report.aero import aero_figures
     path, _ = run_file
     names = sorted(p.name for p in aero_figures(path, tmp_path))
     assert names == ["aero_coefficients_hybrid.png", "aero_density_hybrid.png", "aero_errors_hybrid.png"]

@@ -98,7 +98,7 @@ def aero_figures(results: str | Path, outdir: str | Path) -> list[Path]:
     """aero_coefficients_<F>.png, and with /truth aero_errors_<F>.png and aero_density_<F>.png."""
     from estimator.aero import AeroResult
     from estimator.h5store import open_h5
-    from sim.report import save_figure
+    from sim.report.plotting import save_figure
     from sim.truth import Truth
     outdir = Path(outdir)
     with open_h5(results) as f:
