@@ -54,24 +54,3 @@ def aero_summary(result, truth, qbar_min_pa: float) -> dict:
         out[f"{name}_within_3sigma_fraction"] = float(np.mean(np.abs(err[name][sel]) <= 3 * result.sigma[name][sel]))
     out["t_span_s"] = [float(result.t[sel][0]), float(result.t[sel][-1])]
     return out
-
-
-SUMMARY_KEYS = ("cl_rel_rms", "cd_rel_rms", "ld_rel_rms", "alpha_rms_deg", "beta_rms_deg", "mach_rel_rms",
-                "qbar_rel_rms", "rho_rel_rms", "within_3sigma_fraction")
-
-
-def montecarlo_statistics(summaries: list[dict]) -> dict | None:
-    """The Monte Carlo's ``aero`` block: mean/p50/p95 of each run's statistics and the
-    σ-ratio of C_D and ρ, √(mean over runs of rms relative error²) / √(mean of rms relative σ²)
-    (every run has the same epochs, so this is the ratio pooled over all samples). None
-    when a run has no aero block."""
-    from sim.montecarlo import _percentiles
-    blocks = [s.get("aero") for s in summaries]
-    if not blocks or not all(b and b.get("samples") for b in blocks):
-        return None
-    out = {"atmosphere": blocks[0]["atmosphere"], "qbar_min_pa": blocks[0]["qbar_min_pa"]}
-    out |= {k: _percentiles([b[k] for b in blocks]) for k in SUMMARY_KEYS}
-    out["sigma_ratio"] = {n: float(np.sqrt(np.mean([b[f"{n}_rel_rms"] ** 2 for b in blocks])
-                                           / np.mean([b[f"{n}_sigma_rel_rms"] ** 2 for b in blocks])))
-                          for n in ("cd", "rho")}
-    return out

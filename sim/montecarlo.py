@@ -230,6 +230,26 @@ def _percentiles(values: list[float]) -> dict:
     return {"mean": float(a.mean()), "p50": float(np.percentile(a, 50)), "p95": float(np.percentile(a, 95))}
 
 
+AERO_KEYS = ("cl_rel_rms", "cd_rel_rms", "ld_rel_rms", "alpha_rms_deg", "beta_rms_deg", "mach_rel_rms",
+             "qbar_rel_rms", "rho_rel_rms", "within_3sigma_fraction")
+
+
+def aero_statistics(summaries: list[dict]) -> dict | None:
+    """The Monte Carlo's ``aero`` block: mean/p50/p95 of each run's statistics and the
+    σ-ratio of C_D and ρ, √(mean over runs of rms relative error²) / √(mean of rms relative σ²)
+    (every run has the same epochs, so this is the ratio pooled over all samples). None
+    when a run has no aero block (sim.aero_score makes the blocks)."""
+    blocks = [s.get("aero") for s in summaries]
+    if not blocks or not all(b and b.get("samples") for b in blocks):
+        return None
+    out = {"atmosphere": blocks[0]["atmosphere"], "qbar_min_pa": blocks[0]["qbar_min_pa"]}
+    out |= {k: _percentiles([b[k] for b in blocks]) for k in AERO_KEYS}
+    out["sigma_ratio"] = {n: float(np.sqrt(np.mean([b[f"{n}_rel_rms"] ** 2 for b in blocks])
+                                           / np.mean([b[f"{n}_sigma_rel_rms"] ** 2 for b in blocks])))
+                          for n in ("cd", "rho")}
+    return out
+
+
 def statistics(records: list[dict]) -> dict:
     """Across runs: σ-ratios, average NEES against its 95 % band, key distributions."""
     n = len(records)
@@ -265,8 +285,7 @@ def statistics(records: list[dict]) -> dict:
         summaries = [json.loads(r["summary_json"]) for r in records]
         keys = [k for k, v in summaries[0][name].items() if isinstance(v, (int, float)) or v is None]
         out_json[name] = {k: _percentiles([s[name].get(k) for s in summaries]) for k in keys}
-    from sim.aero_score import montecarlo_statistics
-    aero = montecarlo_statistics(summaries)
+    aero = aero_statistics(summaries)
     if aero is not None:
         out_json["aero"] = aero
     out_json["nees_band"] = [float(lo), float(hi)]

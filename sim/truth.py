@@ -1,6 +1,11 @@
 """JSBSim entry truth generator: flies our orbiter-like vehicle from the entry interface
 and records the truth at every JSBSim step (the :class:`Truth` record and its HDF5 form).
 
+One module (over 700 lines) because the per-step property list, the hot loop that reads
+it into a flat buffer and :func:`_derive`, which takes the buffer apart by column index,
+are one contract: split, a new recorded property would touch three files (the
+non-standard atmosphere's settings live apart, in sim.truth_atmosphere).
+
 The vehicle is data (``sim/aircraft/orbiter/orbiter.xml``: aerodynamics and the attitude
 loop); the guidance (``sim/guidance.py``) writes α and bank commands once per guidance
 cycle. Per step the loop only reads the state (cached property nodes, 17 doubles); every

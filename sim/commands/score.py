@@ -21,6 +21,7 @@ def score_file(path: Path, truth_path: Path, formulation: str | None = None) -> 
     ``/estimate/<formulation>`` (bet estimate) when present. ``terms`` only when the file
     holds ``/sensor_errors`` and ``scenario_yaml`` (a bet run file); ``timing`` is the
     scoring time."""
+    import json
     import time
 
     import h5py
@@ -71,6 +72,11 @@ def score_file(path: Path, truth_path: Path, formulation: str | None = None) -> 
                 scenario = Scenario.model_validate(yaml.safe_load(str(f.attrs["scenario_yaml"])))
                 bias = [st.range_bias_m for st in scenario.sensors.tracking.stations]
             summary.update(estimate_summary(est, truth, sd, errors, bias))
+            if f"aero/{formulation}" in f and truth.cl is not None:      # bet run's (or bet aero's) stage
+                from estimator.aero import AeroResult
+                from sim.aero_score import aero_summary
+                aero = AeroResult.from_h5(f, formulation)
+                summary["aero"] = aero_summary(aero, truth, json.loads(str(aero.attrs["options_json"]))["qbar_min_pa"])
     summary["timing"] = {"score_s": round(time.perf_counter() - start, 3)}
     summary["output"] = str(path)
     return summary
