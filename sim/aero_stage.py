@@ -6,7 +6,6 @@ sim.aero_score against the truth."""
 from __future__ import annotations
 
 from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 

@@ -10,11 +10,11 @@ import h5py
 import numpy as np
 import pytest
 
-from estimator.aero import AeroResult, analyse, options_from
+from estimator.aero import AeroResult, options_from
 from estimator.aero_database import AeroDatabase
 from estimator.aerodynamics import coefficients
 from estimator.air_data import air_data
-from estimator.atmosphere import PROFILE_COLUMNS, TruthAtmosphere, profile
+from estimator.atmosphere import PROFILE_COLUMNS, TruthAtmosphere
 from estimator.atmosphere_reconstruction import drag_density, reconstruct
 from estimator.errors import InputError
 from estimator.frames import EarthFrames
