@@ -4,7 +4,8 @@ description: >
   midnight, as in the paper); entry interface (400,000 ft) at t = 450 s north-east of
   Wake Island heading ENE, first roll (left) at t = 710 s, roll reversals at 1300, 1590,
   1780 and 1895 s, coast crossing near Big Sur at Mach ~8.5, ending subsonic at 3 km
-  about 70 km north-north-east of Edwards at t = 2279.2 s (touchdown not flown).
+  about 73 km north-north-east of Edwards at t = 2275.0 s (touchdown not flown; through
+  the non-standard default atmosphere and wind of truth.atmosphere).
 seed: 1
 epoch_utc: "1981-04-14T17:42:30"
 dut1_s: 0.0
