@@ -271,3 +271,20 @@ def test_report_has_the_aerodynamicist_figures(run_file, tmp_path):
     names = sorted(p.name for p in aero_figures(path, tmp_path))
     assert names == ["aero_coefficients_hybrid.png", "aero_density_hybrid.png", "aero_errors_hybrid.png"]
     assert all((tmp_path / n).stat().st_size > 20_000 for n in names)
+
+
+def test_montecarlo_draws_the_truth_atmosphere():
+    """disperse: [atmosphere] moves both offsets and shifts every wind row by one offset per
+    axis; the entry-state draws keep their stream (the first seven normals of stream 4)."""
+    from sim.montecarlo import run_scenario, run_seed
+    base = load_scenario(STS1_NOMINAL, ["montecarlo.disperse=[atmosphere, entry_state]"])
+    one = run_scenario(base, 5)
+    z7 = np.random.default_rng(np.random.SeedSequence(run_seed(base.seed, 5), spawn_key=(4,))).standard_normal(7)
+    mc, a0, a1 = base.montecarlo, base.truth.atmosphere, one.truth.atmosphere
+    assert one.truth.entry_interface.altitude_m == pytest.approx(
+        base.truth.entry_interface.altitude_m + mc.entry_altitude_m * z7[0])
+    assert a1.delta_t_k == pytest.approx(a0.delta_t_k + mc.atmosphere_delta_t_k * z7[6])
+    assert a1.graded_delta_t_k != a0.graded_delta_t_k
+    shift = np.asarray(a1.wind) - np.asarray(a0.wind)
+    assert np.allclose(shift[:, 0], 0.0) and np.ptp(shift[:, 1]) < 1e-12 and np.ptp(shift[:, 2]) < 1e-12
+    assert 0.0 < np.abs(shift[0, 1:]).max() < 5 * mc.atmosphere_wind_mps
