@@ -119,10 +119,11 @@ def test_figures_into_an_existing_file_is_refused(sensors, tmp_path, capsys):
 # ------------------------------------------------------------------ 2. a crash is not a success
 
 def test_flight_into_the_ground_is_an_error(tmp_path, capsys):
+    # the times here are measured through truth.atmosphere's default non-standard atmosphere
     out = tmp_path / "out.h5"
     err = _fails(capsys, ["truth", STS1_NOMINAL, "--set", "truth.end.altitude_m=null",
                           "--set", "truth.end.mach=0.01", "-o", out],
-                 "truth.end", "reached the ground", "t = 2409", "lat ", "lon ", "Mach 0.32")
+                 "truth.end", "reached the ground", "t = 2402", "lat ", "lon ", "Mach 0.32")
     assert "before the end condition" in err
     assert list(tmp_path.iterdir()) == []
 
@@ -130,7 +131,7 @@ def test_flight_into_the_ground_is_an_error(tmp_path, capsys):
 def test_structural_load_limit_is_an_error(tmp_path, capsys):
     out = tmp_path / "out.h5"
     _fails(capsys, ["truth", STS1_NOMINAL, "--set", "truth.entry_interface.flight_path_deg=-12", "-o", out],
-           "truth.end", "exceeds the structural limit 10 g", "t = 499")
+           "truth.end", "exceeds the structural limit 10 g", "t = 498.8")
     assert list(tmp_path.iterdir()) == []
 
 
