@@ -18,8 +18,8 @@ def make_figures(results: str | Path, outdir: str | Path, gap_s: tuple[float, fl
     the aerodynamicist's figures (:func:`sim.report.aero.aero_figures`); return their paths.
 
     ``window_s``, ``gap_s``: as :func:`paper_figures` (default: from the file).
-    Figs. 3–8 need ``/truth``: a file with ``/estimate`` but no ``/truth`` (flight data)
-    gets the estimate figures only. A file without ``/estimate`` gets Figs. 3–8 only.
+    Figs. 3–8 need the platform data ``/imu/N`` (the truth is overlaid when the file has
+    ``/truth``): a file with ``/estimate`` but neither gets the estimate figures only. A file without ``/estimate`` gets Figs. 3–8 only.
     A Monte Carlo results file gets mc_envelopes.png and mc_nees.png only
     (:func:`montecarlo_figures`).
     """
@@ -31,8 +31,9 @@ def make_figures(results: str | Path, outdir: str | Path, gap_s: tuple[float, fl
             return montecarlo_figures(results, outdir)
         formulations = Estimate.formulations_in(f)
         has_truth = "truth" in f
+        has_imu = "imu" in f
     out = []
-    if has_truth or not formulations:
+    if has_truth or not formulations or has_imu:
         out += paper_figures(results, outdir, gap_s, window_s)
     if formulations:
         out += estimate_figures(results, outdir)
