@@ -4,7 +4,7 @@ Run k is the scenario with seed s_k = :func:`run_seed` (master seed, k): every s
 error, the radar noise and the a-priori state are drawn anew from it (their own streams,
 ``sim.sensors.seeds``, ``sim.estimation.prior_seed``), so ``bet run SCENARIO --set
 seed=s_k`` reproduces run k alone. With ``montecarlo.disperse`` the entry state and/or the
-atmosphere's temperature bias are drawn too (stream 4 of s_k) and JSBSim flies per run
+atmosphere (its two temperature offsets and a wind offset, truth.atmosphere) are drawn too (stream 4 of s_k) and JSBSim flies per run
 (``bet montecarlo … --run K`` reproduces it); otherwise the truth is flown once and
 shared with the workers.
 
@@ -64,7 +64,7 @@ def run_scenario(scenario, k: int):
     data["seed"] = seed
     if mc.disperse:
         rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(4,)))
-        z = rng.standard_normal(7)           # always drawn: a term's σ never shifts another's draw
+        z = rng.standard_normal(10)          # always drawn: a term's σ never shifts another's draw
         ei = data["truth"]["entry_interface"]
         if "entry_state" in mc.disperse:
             ei["altitude_m"] += mc.entry_altitude_m * z[0]
@@ -74,7 +74,11 @@ def run_scenario(scenario, k: int):
             ei["latitude_deg"] += mc.entry_latitude_deg * z[4]
             ei["longitude_deg"] += mc.entry_longitude_deg * z[5]
         if "atmosphere" in mc.disperse:
-            data["truth"]["atmosphere_delta_t_k"] += mc.atmosphere_delta_t_k * z[6]
+            atm = data["truth"]["atmosphere"]
+            atm["delta_t_k"] += mc.atmosphere_delta_t_k * z[6]
+            atm["graded_delta_t_k"] += mc.atmosphere_graded_delta_t_k * z[7]
+            atm["wind"] = [[h, n + mc.atmosphere_wind_mps * z[8], e + mc.atmosphere_wind_mps * z[9]]
+                           for h, n, e in atm["wind"]]
     return type(scenario).model_validate(data)
 
 
@@ -239,6 +243,26 @@ def _percentiles(values: list[float]) -> dict:
     return {"mean": float(a.mean()), "p50": float(np.percentile(a, 50)), "p95": float(np.percentile(a, 95))}
 
 
+AERO_KEYS = ("cl_rel_rms", "cd_rel_rms", "ld_rel_rms", "alpha_rms_deg", "beta_rms_deg", "mach_rel_rms",
+             "qbar_rel_rms", "rho_rel_rms", "within_3sigma_fraction")
+
+
+def aero_statistics(summaries: list[dict]) -> dict | None:
+    """The Monte Carlo's ``aero`` block: mean/p50/p95 of each run's statistics and the
+    σ-ratio of C_D and ρ, √(mean over runs of rms relative error²) / √(mean of rms relative σ²)
+    (every run has the same epochs, so this is the ratio pooled over all samples). None
+    when a run has no aero block (sim.aero_score makes the blocks)."""
+    blocks = [s.get("aero") for s in summaries]
+    if not blocks or not all(b and b.get("samples") for b in blocks):
+        return None
+    out = {"atmosphere": blocks[0]["atmosphere"], "qbar_min_pa": blocks[0]["qbar_min_pa"]}
+    out |= {k: _percentiles([b[k] for b in blocks]) for k in AERO_KEYS}
+    out["sigma_ratio"] = {n: float(np.sqrt(np.mean([b[f"{n}_rel_rms"] ** 2 for b in blocks])
+                                           / np.mean([b[f"{n}_sigma_rel_rms"] ** 2 for b in blocks])))
+                          for n in ("cd", "rho")}
+    return out
+
+
 def statistics(records: list[dict]) -> dict:
     """Across runs: σ-ratios, average NEES against its 95 % band, key distributions."""
     n = len(records)
@@ -280,6 +304,9 @@ def statistics(records: list[dict]) -> dict:
         summaries = [json.loads(r["summary_json"]) for r in records]
         keys = [k for k, v in summaries[0][name].items() if isinstance(v, (int, float)) or v is None]
         out_json[name] = {k: _percentiles([s[name].get(k) for s in summaries]) for k in keys}
+    aero = aero_statistics(summaries)
+    if aero is not None:
+        out_json["aero"] = aero
     out_json["nees_band"] = [float(lo), float(hi)]
     out_json["epochs"] = int(len(grid))
     return {"json": out_json, "arrays": arrays}
