@@ -4,7 +4,7 @@ Run k is the scenario with seed s_k = :func:`run_seed` (master seed, k): every s
 error, the radar noise and the a-priori state are drawn anew from it (their own streams,
 ``sim.sensors.seeds``, ``sim.estimation.prior_seed``), so ``bet run SCENARIO --set
 seed=s_k`` reproduces run k alone. With ``montecarlo.disperse`` the entry state and/or the
-atmosphere's temperature bias are drawn too (stream 4 of s_k) and JSBSim flies per run
+atmosphere (its two temperature offsets and a wind offset, truth.atmosphere) are drawn too (stream 4 of s_k) and JSBSim flies per run
 (``bet montecarlo … --run K`` reproduces it); otherwise the truth is flown once and
 shared with the workers.
 
@@ -64,7 +64,7 @@ def run_scenario(scenario, k: int):
     data["seed"] = seed
     if mc.disperse:
         rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(4,)))
-        z = rng.standard_normal(7)           # always drawn: a term's σ never shifts another's draw
+        z = rng.standard_normal(10)          # always drawn: a term's σ never shifts another's draw
         ei = data["truth"]["entry_interface"]
         if "entry_state" in mc.disperse:
             ei["altitude_m"] += mc.entry_altitude_m * z[0]
@@ -74,7 +74,11 @@ def run_scenario(scenario, k: int):
             ei["latitude_deg"] += mc.entry_latitude_deg * z[4]
             ei["longitude_deg"] += mc.entry_longitude_deg * z[5]
         if "atmosphere" in mc.disperse:
-            data["truth"]["atmosphere_delta_t_k"] += mc.atmosphere_delta_t_k * z[6]
+            atm = data["truth"]["atmosphere"]
+            atm["delta_t_k"] += mc.atmosphere_delta_t_k * z[6]
+            atm["graded_delta_t_k"] += mc.atmosphere_graded_delta_t_k * z[7]
+            atm["wind"] = [[h, n + mc.atmosphere_wind_mps * z[8], e + mc.atmosphere_wind_mps * z[9]]
+                           for h, n, e in atm["wind"]]
     return type(scenario).model_validate(data)
 
 
@@ -91,7 +95,9 @@ def simulate_run(scenario_yaml: str, k: int, truth=None, key: str | None = None,
     result = execute(scenario, truth)
     est = result.estimate
     if est is None:
-        raise InputError("montecarlo: the scenario has no tracking, so there is no estimate to score")
+        raise InputError("no tracking measurement in this run (no station sees the vehicle above its "
+                         "elevation mask after sensors.tracking.start_s, or there is no station), "
+                         "so there is no estimate to score")
     on_grid = np.abs(est.t - np.round(est.t)) < 1e-6          # the common 1 Hz epochs
     t = est.t[on_grid]
     span = est.residuals.accepted_span()
@@ -130,19 +136,16 @@ def _write_record(g: h5py.Group, record: dict) -> None:
 
 
 def _read_record(g: h5py.Group, where: str) -> dict:
+    from sim.runfiles import validate_record
     try:
         record = {"key": str(g.attrs["key"]), "k": int(g.attrs["k"]), "seed": int(g.attrs["seed"]),
                   "summary_json": str(g.attrs["summary_json"]), "timing_json": str(g.attrs["timing_json"]),
                   "tracked_s": np.asarray(g.attrs.get("tracked_s", (np.nan, np.nan)), float)}
         for name in RUN_FIELDS:
             record[name] = g[name][()]
-    except (KeyError, OSError, ValueError) as exc:
+    except (KeyError, OSError, ValueError, TypeError, AttributeError) as exc:
         raise InputError(f"{where}: damaged run record ({exc.__class__.__name__}: {exc})") from None
-    n = len(record["t"])
-    for name in RUN_FIELDS[1:]:
-        if len(record[name]) != n:
-            raise InputError(f"{where}: damaged run record ({name} has {len(record[name])} rows, t has {n})")
-    return record
+    return validate_record(record, where)
 
 
 class RunStore:
@@ -157,13 +160,18 @@ class RunStore:
         self.dir = self.output.with_name(self.output.name + ".runs")
         self.identity, self.fmt, self.root = identity, fmt, root
         self.done: dict[str, dict] = {}
+        from sim.runfiles import check_runs_dir, read_manifest
         if force:
             with contextlib.suppress(FileNotFoundError):
-                shutil.rmtree(self.dir)
+                if self.dir.is_dir() and not self.dir.is_symlink():
+                    shutil.rmtree(self.dir)
+                else:
+                    self.dir.unlink()
+        check_runs_dir(self.dir)
         if self.output.exists() and not force:
             self._load_output()
         manifest = self.dir / "identity.yaml"
-        if manifest.exists() and manifest.read_text() != identity:
+        if read_manifest(manifest) not in (None, identity):
             raise InputError(f"{self.dir}: holds runs of another scenario, seed or overrides "
                              f"(use --force to discard them)")
         for stale in self.dir.glob("*.tmp"):          # a killed writer's leftovers
@@ -187,10 +195,12 @@ class RunStore:
             if f.attrs.get("format") != self.fmt:
                 raise InputError(f"{self.output}: exists and is not a {self.fmt} results file "
                                  f"(not overwritten; use --force to replace it)")
-            if str(f.attrs.get("scenario_yaml")) != self.identity:
+            if str(f.attrs.get("identity_yaml", f.attrs.get("scenario_yaml"))) != self.identity:
                 raise InputError(f"{self.output}: holds results of another scenario, seed or "
                                  f"overrides (not overwritten; use --force to replace it)")
             groups = []
+            if not isinstance(f.get(self.root), h5py.Group):
+                raise InputError(f"{self.output}: damaged results file (no group /{self.root})")
             f[self.root].visititems(lambda name, obj: groups.append(obj)
                                     if isinstance(obj, h5py.Group) and "key" in obj.attrs else None)
             for g in groups:
@@ -217,6 +227,7 @@ class RunStore:
         with atomic_h5(self.output) as f:
             stamp(f, scenario)
             f.attrs["format"] = self.fmt
+            f.attrs["identity_yaml"] = self.identity
             for key in keys:
                 _write_record(f.require_group(f"{self.root}/{key}"), self.done[key])
             write_rest(f)
@@ -230,6 +241,26 @@ def _percentiles(values: list[float]) -> dict:
     if len(a) == 0:
         return {"mean": None, "p50": None, "p95": None}
     return {"mean": float(a.mean()), "p50": float(np.percentile(a, 50)), "p95": float(np.percentile(a, 95))}
+
+
+AERO_KEYS = ("cl_rel_rms", "cd_rel_rms", "ld_rel_rms", "alpha_rms_deg", "beta_rms_deg", "mach_rel_rms",
+             "qbar_rel_rms", "rho_rel_rms", "within_3sigma_fraction")
+
+
+def aero_statistics(summaries: list[dict]) -> dict | None:
+    """The Monte Carlo's ``aero`` block: mean/p50/p95 of each run's statistics and the
+    σ-ratio of C_D and ρ, √(mean over runs of rms relative error²) / √(mean of rms relative σ²)
+    (every run has the same epochs, so this is the ratio pooled over all samples). None
+    when a run has no aero block (sim.aero_score makes the blocks)."""
+    blocks = [s.get("aero") for s in summaries]
+    if not blocks or not all(b and b.get("samples") for b in blocks):
+        return None
+    out = {"atmosphere": blocks[0]["atmosphere"], "qbar_min_pa": blocks[0]["qbar_min_pa"]}
+    out |= {k: _percentiles([b[k] for b in blocks]) for k in AERO_KEYS}
+    out["sigma_ratio"] = {n: float(np.sqrt(np.mean([b[f"{n}_rel_rms"] ** 2 for b in blocks])
+                                           / np.mean([b[f"{n}_sigma_rel_rms"] ** 2 for b in blocks])))
+                          for n in ("cd", "rho")}
+    return out
 
 
 def statistics(records: list[dict]) -> dict:
@@ -273,6 +304,9 @@ def statistics(records: list[dict]) -> dict:
         summaries = [json.loads(r["summary_json"]) for r in records]
         keys = [k for k, v in summaries[0][name].items() if isinstance(v, (int, float)) or v is None]
         out_json[name] = {k: _percentiles([s[name].get(k) for s in summaries]) for k in keys}
+    aero = aero_statistics(summaries)
+    if aero is not None:
+        out_json["aero"] = aero
     out_json["nees_band"] = [float(lo), float(hi)]
     out_json["epochs"] = int(len(grid))
     return {"json": out_json, "arrays": arrays}
@@ -305,30 +339,16 @@ def arc_statistics(err: np.ndarray, sig: np.ndarray, nees: np.ndarray, mask: np.
 
 # ------------------------------------------------------------------------- the engine
 
-def connect(workers: int | None, scheduler: str | None):
-    """A dask Client: a LocalCluster of ``workers`` processes, or the given scheduler
-    (InputError within 10 s if unreachable)."""
-    import logging
-
-    from dask.distributed import Client, LocalCluster
-    if scheduler:
-        try:
-            return Client(scheduler, timeout="10s"), None
-        except (OSError, TimeoutError) as exc:
-            raise InputError(f"--scheduler {scheduler}: cannot connect ({exc.__class__.__name__})") from None
-    cluster = LocalCluster(n_workers=workers or 2, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
-    return Client(cluster), cluster
-
-
 def run_tasks(tasks: list[dict], store: RunStore, *, workers, scheduler, progress: bool,
               clock: dict, base=None) -> None:
     """Run the tasks not yet in ``store`` on dask; commit each as it finishes.
 
     A task: ``{"key", "yaml", "k", "as_is", "share"}``; ``share`` = the task's truth is the
-    truth of ``base`` (flown once here and scattered to the workers), else each task flies."""
+    truth of ``base`` (flown once, as a dask task the runs depend on), else each task flies."""
     from dask.distributed import as_completed
     from tqdm import tqdm
+
+    from sim.cluster import connect, task_failure
     todo = [t for t in tasks if t["key"] not in store.done]
     clock["resumed_runs"] = len(tasks) - len(todo)
     if not todo:
@@ -337,18 +357,23 @@ def run_tasks(tasks: list[dict], store: RunStore, *, workers, scheduler, progres
     try:
         truth = None
         if any(t["share"] for t in todo):
+            # the shared truth is a task, not scattered data: if the worker holding it dies
+            # (the only worker of a cluster, say), dask flies it again on another one
             from sim.truth import fly
-            mark = time.perf_counter()
-            truth = client.scatter(fly(base), broadcast=True)
-            clock["truth_s"] = round(time.perf_counter() - mark, 3)
+            truth = client.submit(fly, base, key=f"bet-truth-{hashlib.sha1(base.to_yaml().encode()).hexdigest()[:16]}")
         futures = [client.submit(simulate_run, t["yaml"], t["k"], truth if t["share"] else None,
                                  t["key"], t["as_is"],
                                  key=f"bet-{hashlib.sha1((t['yaml'] + t['key']).encode()).hexdigest()[:16]}")
                    for t in todo]
         with tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc="runs", unit="run",
                   disable=not progress, dynamic_ncols=True) as bar:
+            labels = {f.key: t.get("label", f"run {t['k']}") for f, t in zip(futures, todo)}
             for future in as_completed(futures):
-                store.commit(future.result())
+                try:
+                    record = future.result()
+                except Exception as exc:              # a run failed on its worker
+                    raise task_failure(labels[future.key], exc) from None
+                store.commit(record)
                 bar.update(1)
     finally:
         client.close()
@@ -365,14 +390,27 @@ def per_run_timing(records: list[dict]) -> dict:
 def montecarlo(scenario, n: int, output: Path, *, workers: int | None = None,
                scheduler: str | None = None, force: bool = False, progress: bool = True) -> dict:
     """N runs of ``scenario`` (module docstring); returns the statistics JSON (with timing)."""
-    if n < 1:
-        raise InputError(f"-n {n}: the number of runs must be at least 1")
+    from sim.output_safety import OutputLock
+    from sim.cluster import check_engine
+    from sim.runfiles import check_run_count
+    check_run_count(n, f"-n {n}")
+    check_engine(workers, scheduler)
+    with OutputLock(output):
+        return _montecarlo(scenario, n, Path(output), workers, scheduler, force, progress)
+
+
+def _montecarlo(scenario, n, output, workers, scheduler, force, progress) -> dict:
+    from sim.runfiles import check_seeds, refuse_dropped_runs
     start = time.perf_counter()
     identity = scenario.to_yaml()
     store = RunStore(output, identity, force)
     keys = [str(k) for k in range(n)]
+    check_seeds(store.done, lambda key: run_seed(scenario.seed, int(key)) if key.isdigit() else None,
+                output)
+    refuse_dropped_runs(store.done, keys, output, force)
     shared = not scenario.montecarlo.disperse
-    tasks = [{"key": key, "yaml": identity, "k": k, "as_is": False, "share": shared}
+    tasks = [{"key": key, "yaml": identity, "k": k, "as_is": False, "share": shared,
+              "label": f"run {k} (seed {run_seed(scenario.seed, k)}; --run {k} reproduces it)"}
              for k, key in enumerate(keys)]
     clock: dict = {}
     run_tasks(tasks, store, workers=workers, scheduler=scheduler, progress=progress, clock=clock,

@@ -101,7 +101,8 @@ def test_images_exist_and_decode(reports, kind):
     assert index.name == "index.html" and index.is_file()
     page = _page(index)
     expected = {"run": {"fig3.png", "fig4.png", "fig5.png", "fig6.png", "fig7.png", "fig8.png",
-                        "bet_errors_hybrid.png", "residuals_hybrid.png", "imu_redundancy.png"},
+                        "bet_errors_hybrid.png", "residuals_hybrid.png", "imu_redundancy.png",
+                        "aero_coefficients_hybrid.png", "aero_errors_hybrid.png", "aero_density_hybrid.png"},
                 "mc": {"mc_envelopes.png", "mc_nees.png"},
                 "sweep": {"sweep_rms.png"}}[kind]
     srcs = {img["src"] for img in page.images}
@@ -232,9 +233,13 @@ def test_default_folder_and_replace(files, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     first = make_report(files["sweep"])
     assert first == Path("results") / "report" / files["sweep"].stem / "index.html"
-    (first.parent / "stale.txt").write_text("from an older report")
-    second = make_report(files["sweep"])
-    assert second == first and not (first.parent / "stale.txt").exists()
+    assert make_report(files["sweep"]) == first                      # its own report: replaced
+    (first.parent / "notes.txt").write_text("a user's notes")         # issue 21: never removed
+    from estimator.errors import InputError
+    with pytest.raises(InputError, match="notes.txt"):
+        make_report(files["sweep"])
+    second = make_report(files["sweep"], force=True)
+    assert second == first and (first.parent / "notes.txt").read_text() == "a user's notes"
     assert sorted(p.name for p in first.parent.parent.iterdir()) == [files["sweep"].stem]
 
 

@@ -49,6 +49,8 @@ def default_output(args, scenario, suffix: str = "") -> Path:
 def checked_output(output, *inputs, flag: str = "-o", directory: bool = False) -> Path:
     """The checked output location (before any work): never an input, writable (h5store.check_output)."""
     from estimator.h5store import check_output
+    from sim.output_safety import refuse_special_file
+    refuse_special_file(Path(output), flag)
     return check_output(output, inputs, flag=flag, directory=directory)
 
 

@@ -21,6 +21,7 @@ def score_file(path: Path, truth_path: Path, formulation: str | None = None) -> 
     ``/estimate/<formulation>`` (bet estimate) when present. ``terms`` only when the file
     holds ``/sensor_errors`` and ``scenario_yaml`` (a bet run file); ``timing`` is the
     scoring time."""
+    import json
     import time
 
     import h5py
@@ -37,6 +38,7 @@ def score_file(path: Path, truth_path: Path, formulation: str | None = None) -> 
         if "truth" not in f:
             raise InputError(f"{truth_path}: no /truth group (make it with bet truth)")
         truth_epoch = f.attrs.get("epoch_utc")
+        truth_attrs = dict(f.attrs)
         truth = Truth.from_h5(f)
     with open_h5(path) as f:
         if "strapdown" not in f:
@@ -44,6 +46,8 @@ def score_file(path: Path, truth_path: Path, formulation: str | None = None) -> 
         epoch = f.attrs.get("epoch_utc")
         if epoch is not None and truth_epoch is not None and str(epoch) != str(truth_epoch):
             raise InputError(f"{path}: epoch_utc {epoch!s} differs from {truth_path}'s {truth_epoch!s}")
+        from sim.provenance import check_same_flight
+        check_same_flight(path, f.attrs, truth_path, truth_attrs)
         sd = StrapdownData.from_h5(f)
         if sd.t[0] < truth.t[0] - 1e-9 or sd.t[-1] > truth.t[-1] + 1e-9:
             raise InputError(f"{path}: /strapdown spans {sd.t[0]:.2f}–{sd.t[-1]:.2f} s, outside "
@@ -74,6 +78,11 @@ def score_file(path: Path, truth_path: Path, formulation: str | None = None) -> 
                     scenario = Scenario.model_validate(yaml.safe_load(str(f.attrs["scenario_yaml"])))
                     bias = [st.range_bias_m for st in scenario.sensors.tracking.stations]
             summary.update(estimate_summary(est, truth, sd, errors, bias))
+            if f"aero/{formulation}" in f and truth.cl is not None:      # bet run's (or bet aero's) stage
+                from estimator.aero import AeroResult
+                from sim.aero_score import aero_summary
+                aero = AeroResult.from_h5(f, formulation)
+                summary["aero"] = aero_summary(aero, truth, json.loads(str(aero.attrs["options_json"]))["qbar_min_pa"])
     summary["timing"] = {"score_s": round(time.perf_counter() - start, 3)}
     summary["output"] = str(path)
     return summary
