@@ -49,7 +49,12 @@ def frames():
 
 @pytest.fixture(scope="module")
 def truth(frames):
-    t = np.arange(900 * 120 + 1) / 120.0
+    return pass_truth(frames)
+
+
+def pass_truth(frames, rate_hz: float = 120.0) -> Truth:
+    """The analytic pass as a Truth record sampled at ``rate_hz`` over 900 s."""
+    t = np.arange(round(900 * rate_hz) + 1) / rate_hz
     r_m50, v_m50 = frames.ecef_to_m50(t, path_ecef(t), velocity_ecef(t))
     n = len(t)
     z1 = np.zeros(n)

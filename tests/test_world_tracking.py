@@ -15,7 +15,7 @@ from estimator.frames import OMEGA_EARTH_RAD_S, EarthFrames
 from estimator.measurements import StationGeometry, predict
 from sim.sensors import light_time, refraction
 from sim.sensors.tracking import EFFECTS_OFF, Station, TrackingSettings, simulate, truth_ecef
-from sim.truth import Truth
+from test_tracking import pass_truth, path_ecef, velocity_ecef
 
 C = 299_792_458.0
 R_EARTH = 6371e3
@@ -101,17 +101,6 @@ def frames():
     return EarthFrames(EPOCH)
 
 
-def path_ecef(t):
-    """An entry-like pass over the California coast (WGS-84 geodetic → ECEF)."""
-    from estimator.frames import geodetic_to_ecef
-    s = np.asarray(t, float) / 900.0
-    return geodetic_to_ecef(np.radians(25.0 + 10.0 * s), np.radians(-135.0 + 17.0 * s), 90e3 - 70e3 * s)
-
-
-def velocity_ecef(t, h=1e-3):
-    return (path_ecef(t + h) - path_ecef(t - h)) / (2 * h)
-
-
 STATION = Station(name="VAFB", latitude_deg=34.74, longitude_deg=-120.57, altitude_m=100.0)
 
 
@@ -165,13 +154,7 @@ def truth_ecef_path(t):
 
 @pytest.fixture(scope="module")
 def truth(frames):
-    t = np.arange(900 * 20 + 1) / 20.0
-    r_m50, v_m50 = frames.ecef_to_m50(t, path_ecef(t), velocity_ecef(t))
-    n = len(t)
-    z1 = np.zeros(n)
-    return Truth(t=t, r_m50=r_m50, v_m50=v_m50, q_m50_body=np.tile([1.0, 0, 0, 0], (n, 1)),
-                 w_body=np.zeros((n, 3)), f_body=np.zeros((n, 3)), lat=z1, lon=z1, alt=z1,
-                 mach=z1, qbar=z1, alpha=z1, beta=z1, bank=z1)
+    return pass_truth(frames, 20.0)
 
 
 def world(**effect):

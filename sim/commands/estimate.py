@@ -20,7 +20,10 @@ def handle(args) -> int:
     output = args.output or source.with_name(source.stem + ".bet.h5")
     checked_output(output, source, args.tracking, args.initial_state)
     fields = {"formulation": args.formulation} if args.formulation else {}
-    options = options_from(fields)
+    with open_h5(source) as f:      # a run file: the options its estimate was told (its statistics)
+        group = f"estimate/{args.formulation or 'hybrid'}"
+        told = json.loads(f[group].attrs.get("options_json", "{}")) if group in f else {}
+    options = options_from({**told, **fields})
     strapdown, tracking, initial, frames = read_inputs(source, args.tracking)
     start = time.perf_counter()
     try:
