@@ -36,6 +36,10 @@ Iteration (:mod:`estimator.iteration`, generic; this module builds the hybrid's 
 :func:`estimator.iteration.map_cost`): each smoothed correction is applied with the largest step length that
 does not increase the cost; an unconverged result is the last nominal plus its own
 correction (each correction carried once). ``history`` holds the cost per iteration.
+
+It stays one module (over 700 lines since the measurement modifiers joined the rows'
+linearization): the options, the state layout, the row linearization and the result
+assembly all read the same layout, and splitting them would pass it through every call.
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from sim.runner import run
-from test_estimator import variant
+from test_estimator import OWN_WORLD, variant
 
 from sim.sensors.platform_imu import ERRORS_OFF
 
@@ -24,7 +24,7 @@ range biases (drawn, 5 m σ) are what the iteration solves."""
 
 def _run(sts1_truth, tmp_path, name, **changes):
     scenario, truth = sts1_truth
-    return run(variant(scenario, **changes), tmp_path / f"{name}.h5", truth=truth)
+    return run(variant(scenario, **{**OWN_WORLD, **changes}), tmp_path / f"{name}.h5", truth=truth)
 
 
 def _solved(result) -> np.ndarray:

@@ -53,7 +53,12 @@ def _fails(capsys, argv, *needles) -> str:
 def flight(sts1_truth, tmp_path_factory):
     """The step path on the shared truth: truth.h5 (as bet truth writes it), sensors.h5,
     strapdown.h5 (bet preprocess) — no /initial_state anywhere — and bet run's summary."""
+    from test_estimator import variant
     scenario, truth = sts1_truth
+    # flight data are estimated with the flight defaults: light time and troposphere modelled,
+    # no station states — so the world here has no station survey, clock or angle errors
+    scenario = variant(scenario, **{f"sensors.tracking.{k}": 0.0 for k in
+                                    ("station_survey_sigma_m", "clock_offset_sigma_ms", "angle_bias_sigma_mrad")})
     d = tmp_path_factory.mktemp("flight")
     with results_file(d / "truth.h5", scenario) as f:
         truth.to_h5(f)
