@@ -175,8 +175,7 @@ def build_layout(options: EstimatorOptions, n_stations: int, range_stations,
     sig = options.term_sigmas()
     for u, unit in enumerate(units):
         for b, name in enumerate(TERM_NAMES):
-            drift = name.startswith("gyro")
-            if sig[name] <= 0.0 or (drift and not attitude):
+            if sig[name] <= 0.0:
                 continue
             for axis in "xyz":
                 names.append(f"{name}_{axis}" if len(units) == 1 else f"{name}_imu{unit}_{axis}")
@@ -259,32 +258,17 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     """The BET of one formulation from equivalent strapdown data and tracking (module docstring)."""
     options = (options or EstimatorOptions()).resolve()
     _check_inputs(strapdown, tracking, initial)
+    if options.formulation != "hybrid":
+        from estimator import classical
+        return classical.estimate(strapdown, tracking, initial, frames, options)
     t = np.asarray(strapdown.t, float)
     inputs = formulation_inputs(strapdown, options.formulation)
     geometry = meas.StationGeometry.from_stations(tracking.stations)
+    setup = measurement_setup(strapdown, tracking, options)
+    epoch_index, j, row_epoch, dt_row = setup.epoch_index, setup.j, setup.row_epoch, setup.dt_row
+    kinds, stations, z, sigma, rows, t_m = setup.kinds, setup.stations, setup.z, setup.sigma, setup.rows, setup.t_m
 
-    # measurement rows inside the data span, each tied to its nearest sample (an epoch)
-    t_m = np.asarray(tracking.t, float)
-    inside = (t_m >= t[0]) & (t_m <= t[-1])
-    if not inside.any():
-        raise InputError(f"tracking: no measurement inside the strapdown span "
-                         f"[{t[0]:.3f}, {t[-1]:.3f}] s (tracking t = {t_m.min():.3f}…{t_m.max():.3f} s)")
-    rows = np.flatnonzero(inside)
-    rows = rows[np.argsort(t_m[rows], kind="stable")]
-    j = np.clip(np.searchsorted(t, t_m[rows]), 1, len(t) - 1)
-    j = np.where(np.abs(t[j - 1] - t_m[rows]) <= np.abs(t[j] - t_m[rows]), j - 1, j)
-    k0 = math.ceil(t[0] * options.epoch_rate_hz - 1e-9)
-    k1 = math.floor(t[-1] * options.epoch_rate_hz + 1e-9)
-    grid = np.arange(k0, k1 + 1) / options.epoch_rate_hz
-    g_idx = np.clip(np.searchsorted(t, grid), 0, len(t) - 1)
-    epoch_index = np.unique(np.concatenate([[0, len(t) - 1], g_idx, j]))
-    row_epoch = np.searchsorted(epoch_index, j)
-    kinds = np.asarray(tracking.kind, dtype=str)[rows]
-    stations = np.asarray(tracking.station, int)[rows]
-    z = np.asarray(tracking.value, float)[rows]
-    sigma = np.asarray(tracking.sigma, float)[rows]
-    dt_row = t_m[rows] - t[j]
-
+    # hybrid: one error-term block per IMU unit that fed the data (a unit switch changes
     # hybrid: one error-term block per IMU unit that fed the data (a unit switch changes
     # the sensor errors, not the body rates); classical: one block (its labelled
     # accelerations change platform at a switch — the formulation's own limitation)
@@ -377,6 +361,152 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     C_unit = list(C_mps)
     return _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, terms, bias,
                    C_unit, strapdown, residuals, iteration, converged, history, dominant)
+
+
+@dataclass
+class MeasurementSetup:
+    """The tracking rows inside the data span (time-sorted) and the filter epochs: row r
+    is tied to its nearest sample j[r] (epoch row_epoch[r]), dt_row = t_row − t[j]."""
+
+    t_m: np.ndarray
+    rows: np.ndarray
+    j: np.ndarray
+    epoch_index: np.ndarray
+    row_epoch: np.ndarray
+    kinds: np.ndarray
+    stations: np.ndarray
+    z: np.ndarray
+    sigma: np.ndarray
+    dt_row: np.ndarray
+
+    @property
+    def t_rows(self) -> np.ndarray:
+        return self.t_m[self.rows]
+
+
+def measurement_setup(strapdown: StrapdownData, tracking: Tracking, options: EstimatorOptions) -> MeasurementSetup:
+    """Rows and epochs shared by every formulation (the epoch grid at ``epoch_rate_hz``,
+    the first and last sample, and every row's sample)."""
+    t = np.asarray(strapdown.t, float)
+    t_m = np.asarray(tracking.t, float)
+    inside = (t_m >= t[0]) & (t_m <= t[-1])
+    if not inside.any():
+        raise InputError(f"tracking: no measurement inside the strapdown span "
+                         f"[{t[0]:.3f}, {t[-1]:.3f}] s (tracking t = {t_m.min():.3f}…{t_m.max():.3f} s)")
+    rows = np.flatnonzero(inside)
+    rows = rows[np.argsort(t_m[rows], kind="stable")]
+    j = np.clip(np.searchsorted(t, t_m[rows]), 1, len(t) - 1)
+    j = np.where(np.abs(t[j - 1] - t_m[rows]) <= np.abs(t[j] - t_m[rows]), j - 1, j)
+    k0 = math.ceil(t[0] * options.epoch_rate_hz - 1e-9)
+    k1 = math.floor(t[-1] * options.epoch_rate_hz + 1e-9)
+    grid = np.arange(k0, k1 + 1) / options.epoch_rate_hz
+    g_idx = np.clip(np.searchsorted(t, grid), 0, len(t) - 1)
+    epoch_index = np.unique(np.concatenate([[0, len(t) - 1], g_idx, j]))
+    row_epoch = np.searchsorted(epoch_index, j)
+    kinds = np.asarray(tracking.kind, dtype=str)[rows]
+    stations = np.asarray(tracking.station, int)[rows]
+    z = np.asarray(tracking.value, float)[rows]
+    sigma = np.asarray(tracking.sigma, float)[rows]
+    dt_row = t_m[rows] - t[j]
+
+    return MeasurementSetup(t_m, rows, j, epoch_index, row_epoch, kinds, stations, z, sigma, dt_row)
+
+
+def prior_covariance(options: EstimatorOptions, layout: StateLayout) -> np.ndarray:
+    """Diagonal P0 on the active states: initial position, velocity, attitude (hybrid) or
+    misalignment (classical), the error terms of each unit, the range biases."""
+    term_sig = options.term_sigmas()
+    full = np.concatenate([np.full(3, options.prior_position_m ** 2),
+                           np.full(3, options.prior_velocity_mps ** 2),
+                           np.full(3, (options.prior_attitude_arcsec * ARCSEC) ** 2),
+                           *[np.full(3, term_sig[name] ** 2) for _ in layout.units for name in TERM_NAMES],
+                           np.full(layout.n_stations, options.prior_range_bias_m ** 2)])
+    return np.diag(full[layout.full_index])
+
+
+def attitude_noise_body(options: EstimatorOptions) -> np.ndarray:
+    """Covariance (3, 3) of the resolver attitude's white error, body axes."""
+    return np.diag((np.asarray(options.attitude_noise_arcsec) * ARCSEC) ** 2)
+
+
+@dataclass
+class Solution:
+    """What :func:`iterate` returns: the final point and nominal (``aux`` what ``linearize``
+    returned besides Φ), the forward (Xs, Ps) and smoothed (xs, Pss) corrections, the rows'
+    innovations, NIS, post-fit residuals, acceptance and reasons, and the history."""
+
+    point: "InitialPoint"
+    nominal: object
+    aux: object
+    Xs: np.ndarray
+    Ps: np.ndarray
+    xs: np.ndarray
+    Pss: np.ndarray
+    innov: np.ndarray
+    nis: np.ndarray
+    postfit: np.ndarray
+    accepted: np.ndarray
+    reason: np.ndarray
+    iterations: int
+    converged: bool
+    history: list
+
+
+def iterate(point, nominal_at, linearize, rows_at, prior_offset, P0, Qs, sigma, row_epoch,
+            layout: StateLayout, options: EstimatorOptions) -> Solution:
+    """The generic iterated filter–smoother (DESIGN.md, "Estimator formulations"): along the
+    nominal of ``point``, Φ (``linearize(nominal, point)`` → (Fs, aux)), the rows
+    (``rows_at(nominal, point)`` → (y, H)), filterpy's forward filter and RTS smoother;
+    the smoothed correction at t0 moves the point (``InitialPoint.moved``) and the nominal
+    is re-integrated, until the correction is below ``convergence_sigma`` of its σ.
+    The prior keeps its mean (``prior_offset(point)``: prior − point, MAP Gauss–Newton)."""
+    history: list = []
+    postfit_reject = np.zeros(len(sigma), bool)
+    converged = False
+    nominal = nominal_at(point)
+    for iteration in range(1, options.max_iterations + 1):
+        Fs, aux = linearize(nominal, point)
+        y_pre, H = rows_at(nominal, point)
+        x0 = prior_offset(point)
+        kf, Xs, Ps, innov, nis, accepted, reason = _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch,
+                                                            postfit_reject, options, layout)
+        xs, Pss, _, _ = kf.rts_smoother(Xs, Ps, Fs, Qs)
+        dx0 = xs[0, :, 0]
+        ratio = float(np.max(np.abs(dx0) / np.sqrt(np.diag(Pss[0]))))
+        history.append(ratio)
+        postfit = y_pre - np.einsum("ri,ri->r", H, xs[row_epoch, :, 0])
+        if ratio < options.convergence_sigma:
+            converged = True
+            break
+        if iteration == options.max_iterations:
+            break          # unconverged: this nominal ⊕ this correction (applied once)
+        full = np.zeros(layout.full_n)
+        full[layout.full_index] = dx0
+        point = point.moved(full, layout)
+        nominal = nominal_at(point)
+        postfit_reject = np.abs(postfit) > options.gate_sigma * sigma
+        postfit_reject &= accepted | (reason == "post-fit")
+    return Solution(point, nominal, aux, Xs, Ps, xs, Pss, innov, nis, postfit, accepted, reason,
+                    iteration, converged, history)
+
+
+@dataclass(frozen=True)
+class InitialPoint:
+    """Where the nominal starts: r0, v0, C_M50_X(t0), the error terms (U, 15) and the
+    station range biases — the parameters the iteration moves."""
+
+    r0: np.ndarray
+    v0: np.ndarray
+    R0: Rotation
+    terms: np.ndarray
+    bias: np.ndarray
+
+    def moved(self, full: np.ndarray, layout: StateLayout) -> "InitialPoint":
+        """This point plus a correction in full error-state coordinates (C = exp([δθ×])·C)."""
+        U = self.terms.shape[0]
+        return InitialPoint(self.r0 + full[0:3], self.v0 + full[3:6], Rotation.from_rotvec(full[6:9]) * self.R0,
+                            self.terms + full[N_NAV:layout.bias_offset].reshape(U, 15),
+                            self.bias + full[layout.bias_offset:])
 
 
 def _full_transitions(Phi_nn, Phi_ne, layout: StateLayout) -> np.ndarray:

@@ -563,20 +563,27 @@ def preprocess(platforms: PlatformData | Sequence[PlatformData],
 def _with_platform_attitude(strapdown: StrapdownData, fits: dict, preferred: int,
                             platforms: list[PlatformData]) -> StrapdownData:
     """Add C_P_b (the fitted attitude of the unit that fed each sample, the preferred one
-    where blended or unavailable) and the preferred unit's REFSMMAT to the output."""
+    where blended or unavailable), the preferred unit's REFSMMAT, and the same unit's
+    accumulated velocity as labelled (its velocity spline V_P at the CG, labelled M50 through
+    the REFSMMAT, and its derivative: the classical formulation's inputs) to the output."""
     t = strapdown.t
     source = np.where(np.isin(strapdown.unit, list(fits)), strapdown.unit, preferred)
+    C = np.asarray(next(p for p in platforms if p.unit == preferred).C_platform_m50, float)
     q = np.empty((len(t), 4))
+    v_label = np.empty((len(t), 3))
+    f_label = np.empty((len(t), 3))
     for unit, fit in fits.items():
         m = source == unit
         if m.any():
-            q[m] = fit.attitude_quat(np.clip(t[m], *fit.span))
+            tm = np.clip(t[m], *fit.span)
+            q[m] = fit.attitude_quat(tm)
+            v_label[m] = fit.velocity(tm) @ C          # V_P labelled: C_M50_P·V_P = (C_P_M50ᵀ V_P)
+            f_label[m] = fit.velocity(tm, 1) @ C
     flips = np.cumprod(np.where(np.sum(q[1:] * q[:-1], axis=1) < 0.0, -1.0, 1.0))
     q[1:] *= flips[:, None]
-    C = np.asarray(next(p for p in platforms if p.unit == preferred).C_platform_m50, float)
     return StrapdownData(t=t, w_body=strapdown.w_body, f_body=strapdown.f_body,
                          in_gap=strapdown.in_gap, unit=strapdown.unit, q_platform_body=q,
-                         C_platform_m50=C)
+                         C_platform_m50=C, v_m50_label=v_label, f_m50_label=f_label)
 
 
 def options_from(overrides: dict) -> PreprocessOptions:

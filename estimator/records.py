@@ -242,7 +242,10 @@ class StrapdownData:
     of the body in the platform of the unit that fed the sample (the preferred unit where
     blended) — the hybrid formulation takes its initial attitude from it, the classical one
     its whole attitude; C_platform_m50 : (3, 3), the nominal M50 → platform matrix
-    (REFSMMAT) of the platforms.
+    (REFSMMAT) of the platforms; v_m50_label, f_m50_label : (N, 3) m/s and m/s², the
+    accumulated sensed velocity as labelled (M50 through the REFSMMAT, at the CG) from the
+    preprocessor's velocity spline of the unit that fed the sample, and its derivative —
+    the classical formulation's inputs (:mod:`estimator.classical`).
     """
 
     t: np.ndarray
@@ -252,9 +255,14 @@ class StrapdownData:
     unit: np.ndarray
     q_platform_body: np.ndarray | None = None
     C_platform_m50: np.ndarray | None = None
+    v_m50_label: np.ndarray | None = None
+    f_m50_label: np.ndarray | None = None
+
+    LABELLED = ("v_m50_label", "f_m50_label")
 
     def __post_init__(self):
-        extra = {} if self.q_platform_body is None else {"q_platform_body": self.q_platform_body}
+        extra = {k: getattr(self, k) for k in ("q_platform_body", *self.LABELLED)
+                 if getattr(self, k) is not None}
         _check_lengths("strapdown", self.t, w_body=self.w_body, f_body=self.f_body,
                        in_gap=self.in_gap, unit=self.unit, **extra)
 
@@ -271,6 +279,12 @@ class StrapdownData:
         if self.C_platform_m50 is not None:
             write_array(g, "C_platform_m50", self.C_platform_m50, "1",
                         description="nominal M50-to-platform matrix (REFSMMAT)")
+        if self.v_m50_label is not None:
+            write_array(g, "v_m50_label", self.v_m50_label, "m/s", frame="M50 (nominal platform labelling)",
+                        description="accumulated sensed velocity at the CG, spline of the unit that fed the sample")
+        if self.f_m50_label is not None:
+            write_array(g, "f_m50_label", self.f_m50_label, "m/s^2", frame="M50 (nominal platform labelling)",
+                        description="derivative of v_m50_label")
         return g
 
     @classmethod
@@ -280,7 +294,8 @@ class StrapdownData:
                    f_body=read_array(g, "f_body", (3,)), in_gap=read_array(g, "in_gap", dtype=bool),
                    unit=read_array(g, "unit", dtype=int),
                    q_platform_body=read_array(g, "q_platform_body", (4,)) if "q_platform_body" in g else None,
-                   C_platform_m50=read_array(g, "C_platform_m50", (3,)) if "C_platform_m50" in g else None)
+                   C_platform_m50=read_array(g, "C_platform_m50", (3,)) if "C_platform_m50" in g else None,
+                   **{k: read_array(g, k, (3,)) for k in cls.LABELLED if k in g})
 
 
 @dataclass
