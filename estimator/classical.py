@@ -322,62 +322,48 @@ def estimate(strapdown: StrapdownData, tracking, initial, frames, options) -> Es
     RTS smoother and iteration; its own inputs, nominal, Φ and attitude."""
     from estimator import filter as flt
     from estimator import measurements as meas
-    from estimator.estimate import Residuals
 
     inputs = classical_inputs(strapdown)
     setup = flt.measurement_setup(strapdown, tracking, options)
-    t = inputs.t
     geometry = meas.StationGeometry.from_stations(tracking.stations)
-    epoch_index, j, row_epoch, dt_row = setup.epoch_index, setup.j, setup.row_epoch, setup.dt_row
-    kinds, stations, z, sigma = setup.kinds, setup.stations, setup.z, setup.sigma
     feed = np.asarray(strapdown.unit, int)
-    dominant = int(np.bincount(feed[feed > 0]).argmax()) if np.any(feed > 0) else 0
-    unit = dominant if dominant > 0 else 1
-    layout = flt.build_layout(options, len(tracking.stations.name), stations[kinds == "range"], (unit,))
-    n = layout.n
-    with_eps = options.formulation != "classical_no_misalignment"
+    unit = int(np.bincount(feed[feed > 0]).argmax()) if np.any(feed > 0) else 1
+    layout = flt.build_layout(options, len(tracking.stations.name), setup.stations[setup.kinds == "range"],
+                              (unit,))
+    epoch_index = setup.epoch_index
+    prior = flt.InitialPoint(initial.r_m50.copy(), initial.v_m50.copy(),
+                             Rotation.from_matrix(inputs.C_platform_m50.T),     # the REFSMMAT: ε0 = 0
+                             np.zeros((1, N_TERMS)), np.zeros(layout.n_stations))
 
-    R_prior = Rotation.from_matrix(inputs.C_platform_m50.T)        # the REFSMMAT: ε0 prior mean 0
-    r_prior, v_prior = initial.r_m50.copy(), initial.v_m50.copy()
-    P0 = flt.prior_covariance(options, layout)
-    Qs = flt._process_noise(t[epoch_index], layout, options)
-    point = flt.InitialPoint(r_prior.copy(), v_prior.copy(), R_prior, np.zeros((1, 15)),
-                             np.zeros(layout.n_stations))
+    def nominal_at(point, previous):
+        return mechanize(inputs, point.r0, point.v0, point.R0, point.terms[0], frames, options.gravity_degree)
 
-    def nominal_at(p):
-        return mechanize(inputs, p.r0, p.v0, p.R0, p.terms[0], frames, options.gravity_degree)
-
-    def prior_offset(p):
-        full0 = np.concatenate([r_prior - p.r0, v_prior - p.v0, (R_prior * p.R0.inv()).as_rotvec(),
-                                -p.terms.ravel(), -p.bias])
-        return full0[layout.full_index]
-
-    def linearize(nom, p):
-        Phi_nn, Phi_ne, D = transition(nom, p.R0.as_matrix(), epoch_index, frames,
+    def linearize(nominal, point):
+        Phi_nn, Phi_ne, D = transition(nominal, point.R0.as_matrix(), epoch_index, frames,
                                        max_step_s=options.transition_step_s,
                                        gravity_degree=options.gravity_degree)
         return flt._full_transitions(Phi_nn, Phi_ne, layout), D
 
-    def rows_at(nom, p):
-        return flt._linearize_rows(nom, j, dt_row, kinds, stations, z, p.bias, geometry, frames, layout)
+    def rows_at(nominal, point):
+        return flt._linearize_rows(nominal, setup.j, setup.dt_row, setup.kinds, setup.stations, setup.z,
+                                   point.bias, geometry, frames, layout)
 
-    sol = flt.iterate(point, nominal_at, linearize, rows_at, prior_offset, P0, Qs, sigma, row_epoch,
-                      layout, options)
-    nominal, D = sol.nominal, sol.aux
-    residuals = Residuals(t=setup.t_rows, station=stations, kind=kinds, value=z, sigma=sigma,
-                          innovation=sol.innov, nis=sol.nis, postfit=sol.postfit,
-                          accepted=sol.accepted, reason=sol.reason)
-    return _result(options, layout, nominal, inputs, D, epoch_index, sol, unit, with_eps, residuals)
+    sol = flt.iterate(prior, nominal_at, linearize, rows_at, flt.prior_covariance(options, layout),
+                      flt._process_noise(inputs.t[epoch_index], layout, options), setup.sigma,
+                      setup.row_epoch, layout, options)
+    return _result(options, layout, inputs, strapdown, epoch_index, sol, unit, sol.residuals(setup))
 
 
-def _result(options, layout, nominal, inputs, D, epoch_index, sol, unit, with_eps, residuals):
+def _result(options, layout, inputs, strapdown, epoch_index, sol, unit, residuals):
     """States on the epochs: nominal ⊕ filtered / smoothed corrections, with covariances."""
     from estimator import filter as flt
+    nominal, D = sol.state, sol.aux
+    with_eps = options.formulation != "classical_no_misalignment"
     full_n = layout.full_n
     idx = layout.full_index
     E = len(epoch_index)
     sig_q = options.velocity_quantum_mps / math.sqrt(12.0)
-    W_body = flt.attitude_noise_body(options)
+    W_body = flt.attitude_noise_body(strapdown, epoch_index, options)
     prior_eps = None if with_eps else (options.prior_attitude_arcsec * flt.ARCSEC) ** 2
 
     def history_of(X, P) -> StateHistory:
@@ -405,15 +391,11 @@ def _result(options, layout, nominal, inputs, D, epoch_index, sol, unit, with_ep
     for b, name in enumerate(flt.TERM_NAMES):
         sl = slice(N_NAV + 3 * b, N_NAV + 3 * b + 3)
         terms[name] = (sol.point.terms[0, 3 * b:3 * b + 3] + full_x0[sl], sd[sl])
-    C_pm = inputs.C_platform_m50
     if with_eps:
-        # ε0 in nominal-platform axes: C_M50_P' = exp([ε×])·C_M50_P
-        eps_m50 = (Rotation.from_rotvec(full_x0[6:9]) * sol.point.R0 * Rotation.from_matrix(C_pm)).as_rotvec()
-        eps = C_pm @ eps_m50
-        eps_sig = np.sqrt(np.abs(np.diag(C_pm @ full_P0[6:9, 6:9] @ C_pm.T)))
+        terms["misalignment"] = flt.misalignment_estimate(Rotation.from_rotvec(full_x0[6:9]) * sol.point.R0,
+                                                          full_P0[6:9, 6:9], inputs.C_platform_m50)
     else:
-        eps, eps_sig = np.zeros(3), np.full(3, options.prior_attitude_arcsec * flt.ARCSEC)
-    terms["misalignment"] = (eps, eps_sig)
+        terms["misalignment"] = (np.zeros(3), np.full(3, options.prior_attitude_arcsec * flt.ARCSEC))
     nb = layout.n_stations
     bias_out = sol.point.bias + full_x0[layout.bias_offset:]
     return Estimate(formulation=options.formulation, t=nominal.t[epoch_index], smoothed=smoothed,

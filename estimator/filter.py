@@ -17,17 +17,25 @@ Classical Inertial Formulation"):
   strapdown body rates, velocity from C_M50_b·f_b; the initial attitude is the nominal
   REFSMMAT times the resolver attitude at t0, so its error is the platform misalignment
   ε0, which δθ solves from tracking;
-* ``classical`` — the platform's labelled M50 accelerations (C_M50_P·f_P) drive the
-  translation; the attitude is the gimbal attitude C_M50_P'·C_P_b(t); the misalignment ε
-  (and its drift) are states, δθ ≡ ε;
-* ``classical_no_misalignment`` — the same without ε: the attitude error follows ε0 and
-  the accelerations are mis-mapped by ε×f.
+* ``classical`` and ``classical_no_misalignment`` — their own code path,
+  :mod:`estimator.classical` (the platform's labelled Δv drive the translation, the
+  attitude is the gimbal attitude corrected by ε); they share with the hybrid only the
+  generic machinery here: :func:`measurement_setup`, :func:`build_layout`,
+  :func:`prior_covariance`, :func:`iterate` (forward filter, RTS smoother, damped
+  Gauss–Newton), the radar rows and the process noise of the platform's instruments.
 
 Noise model (what the scenario states, nothing inflated): accelerometer noise as a
 velocity random walk; the 1-count velocity quantization as a white, non-accumulating
-velocity error (σ = q/√12, DESIGN.md) whose integral random-walks the position; the
-resolver errors as a white attitude error on the output (they cancel in C_M50_b·f_b);
-optional angle random walk. The white terms are added to the reported covariance.
+velocity error (σ = q/√12, DESIGN.md) whose integral random-walks the position and which
+adds to the range-rate noise; the resolver errors as a white attitude error on the output
+(they cancel in C_M50_b·f_b), full 3×3 through the gimbal geometry and scaled by the
+preprocessor's noise gain; optional angle random walk. The white terms are added to the
+reported covariance.
+
+Iteration: damped Gauss–Newton on the MAP cost (prior + measurement terms,
+:func:`map_cost`): each smoothed correction is applied with the largest step length that
+does not increase the cost; an unconverged result is the last nominal plus its own
+correction (each correction carried once). ``history`` holds the cost per iteration.
 """
 
 from __future__ import annotations
@@ -39,13 +47,14 @@ from typing import Literal
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 from scipy.spatial.transform import Rotation
 
 from estimator import measurements as meas
 from estimator.errors import InputError
 from estimator.estimate import Estimate, Residuals, StateHistory
 from estimator.frames import EarthFrames
+from estimator.gimbals import resolver_attitude_covariance
 from estimator.gravity import gravitation_m50
 from estimator.records import InitialState, StrapdownData, Tracking
 from estimator.strapdown import N_NAV, ErrorTerms, integrate, transition
@@ -57,7 +66,6 @@ FORMULATIONS = ("hybrid", "classical", "classical_no_misalignment")
 TERM_NAMES = ("gyro_bias", "accel_bias", "accel_scale", "gyro_g_sensitive", "gyro_g2_sensitive")
 """The error-term blocks, in the order of :class:`estimator.strapdown.ErrorTerms`."""
 
-Vec3 = tuple[float, float, float]
 
 
 class EstimatorOptions(BaseModel):
@@ -86,14 +94,18 @@ class EstimatorOptions(BaseModel):
     prior_accel_scale_ppm: float | None = Field(None, ge=0.0)
     prior_gyro_g_sensitive_deg_h_g: float | None = Field(None, ge=0.0)
     prior_gyro_g2_sensitive_deg_h_g2: float | None = Field(None, ge=0.0)
-    prior_range_bias_m: float | None = Field(None, ge=0.0, description="per station; 0: not estimated")
+    prior_range_bias_m: float | list[float] | None = Field(
+        None, description="range-bias 1σ: one value for every station or a list in "
+        "/tracking/stations order; 0: that station's bias is not estimated")
     accel_noise_ug: float | None = Field(None, ge=0.0, description="1σ of the 1-s average acceleration (VRW)")
     gyro_random_drift_deg_rt_h: float | None = Field(None, ge=0.0, description="angle random walk")
     velocity_quantum_mps: float | None = Field(None, ge=0.0, description="accumulator count (white velocity error)")
     downlist_interval_s: float | None = Field(None, gt=0.0, description="platform sample spacing")
-    attitude_noise_arcsec: Vec3 | None = Field(
-        None, description="white attitude error of the resolver attitude, body axes "
-        "(20″ quantization + 12″ noise per gimbal; outer and inner roll both act about x)")
+    resolver_sigma_arcsec: float | None = Field(
+        None, ge=0.0, description="1σ white error of each gimbal resolver (quantization and "
+        "noise: √(q²/12 + σ_n²)); mapped onto the attitude through the gimbal geometry")
+    navbase_pitch_deg: float | None = Field(None, ge=-90.0, le=90.0,
+                                            description="IMU case nose-up on the navigation base")
     gate_sigma: float = Field(5.0, gt=0.0, description="reject a measurement beyond this many σ of its innovation")
     gate_arm_position_sigma_m: float = Field(100.0, gt=0.0, description="gating starts once the "
                                              "position σ (largest axis) is below this")
@@ -102,6 +114,24 @@ class EstimatorOptions(BaseModel):
         """Every unset (None) sensor field from ``defaults``, else :data:`SENSOR_DEFAULTS`."""
         update = {k: defaults.get(k, v) for k, v in SENSOR_DEFAULTS.items() if getattr(self, k) is None}
         return self.model_copy(update=update) if update else self
+
+    @field_validator("prior_range_bias_m")
+    @classmethod
+    def _non_negative(cls, value):
+        values = value if isinstance(value, list) else [value]
+        if any(v is not None and not v >= 0.0 for v in values):
+            raise ValueError("must be ≥ 0")
+        return value
+
+    def range_bias_sigmas(self, n_stations: int) -> np.ndarray:
+        """The a-priori range-bias 1σ of each station (m)."""
+        value = self.prior_range_bias_m
+        if isinstance(value, list):
+            if len(value) != n_stations:
+                raise InputError(f"estimate.prior_range_bias_m: {len(value)} values for "
+                                 f"{n_stations} stations")
+            return np.asarray(value, float)
+        return np.full(n_stations, float(value))
 
     def term_sigmas(self) -> dict[str, float]:
         """A-priori 1σ of each error-term block, SI."""
@@ -117,7 +147,7 @@ SENSOR_DEFAULTS = {
     "prior_accel_scale_ppm": 100.0, "prior_gyro_g_sensitive_deg_h_g": 0.025,
     "prior_gyro_g2_sensitive_deg_h_g2": 0.025, "prior_range_bias_m": 10.0, "accel_noise_ug": 5.0,
     "gyro_random_drift_deg_rt_h": 0.0, "velocity_quantum_mps": 0.01, "downlist_interval_s": 1.0,
-    "attitude_noise_arcsec": (18.9, 13.3, 13.3)}
+    "resolver_sigma_arcsec": 13.3, "navbase_pitch_deg": 10.6}
 """Table 1 (calibrated) values of the sensor fields, for flight data with no better knowledge."""
 
 
@@ -180,8 +210,8 @@ def build_layout(options: EstimatorOptions, n_stations: int, range_stations,
             for axis in "xyz":
                 names.append(f"{name}_{axis}" if len(units) == 1 else f"{name}_imu{unit}_{axis}")
                 full.append(N_NAV + 15 * u + 3 * b + axis_index(axis))
-    stations = np.array(sorted(set(int(s) for s in range_stations)), int) \
-        if options.prior_range_bias_m > 0 else np.zeros(0, int)
+    bias_sigma = options.range_bias_sigmas(n_stations)
+    stations = np.array(sorted(set(int(s) for s in range_stations if bias_sigma[int(s)] > 0)), int)
     offset = N_NAV + 15 * len(units)
     for s in stations:
         names.append(f"range_bias_{s}")
@@ -197,17 +227,16 @@ def axis_index(axis: str) -> int:
 
 @dataclass
 class FormulationInputs:
-    """What one formulation integrates: data in frame X, and how X maps to the body."""
+    """What the hybrid integrates: body rates and specific force, and its initial attitude."""
 
     w_x: np.ndarray
     f_x: np.ndarray
-    q0_prior: Rotation            # C_M50_X at t0, a priori
-    C_x_body: Rotation | None     # C_X_b per sample (classical: C_P_b), None for X = body
+    q0_prior: Rotation            # C_M50_b at t0, a priori
 
 
-def formulation_inputs(strapdown: StrapdownData, formulation: str) -> FormulationInputs:
-    """Hybrid: body data, q0 = C_M50_P(REFSMMAT)·C_P_b(t0). Classical: labelled platform
-    accelerations f_P = C_P_b·f_b with no rotation, q0 = C_M50_P (the platform itself)."""
+def formulation_inputs(strapdown: StrapdownData, formulation: str = "hybrid") -> FormulationInputs:
+    """Hybrid: body data, q0 = C_M50_P(REFSMMAT)·C_P_b(t0) (the classical formulation's
+    inputs: :func:`estimator.classical.classical_inputs`)."""
     if strapdown.q_platform_body is None or strapdown.C_platform_m50 is None:
         raise InputError("strapdown: q_platform_body and C_platform_m50 are required "
                          "(re-run the preprocessor: bet preprocess writes them)")
@@ -215,12 +244,9 @@ def formulation_inputs(strapdown: StrapdownData, formulation: str) -> Formulatio
     if C_pm.shape != (3, 3) or not np.allclose(C_pm @ C_pm.T, np.eye(3), atol=1e-6):
         raise InputError("strapdown: C_platform_m50 is not a 3×3 rotation matrix")
     R_m50_P = Rotation.from_matrix(C_pm.T)
-    R_P_b = Rotation.from_quat(strapdown.q_platform_body, scalar_first=True)
-    if formulation == "hybrid":
-        return FormulationInputs(np.asarray(strapdown.w_body, float), np.asarray(strapdown.f_body, float),
-                                 R_m50_P * R_P_b[0], None)
-    f_p = R_P_b.apply(strapdown.f_body)
-    return FormulationInputs(np.zeros_like(f_p), f_p, R_m50_P, R_P_b)
+    R_P_b0 = Rotation.from_quat(strapdown.q_platform_body[0], scalar_first=True)
+    return FormulationInputs(np.asarray(strapdown.w_body, float), np.asarray(strapdown.f_body, float),
+                             R_m50_P * R_P_b0)
 
 
 def _check_inputs(strapdown: StrapdownData, tracking: Tracking, initial: InitialState):
@@ -264,18 +290,17 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     t = np.asarray(strapdown.t, float)
     inputs = formulation_inputs(strapdown, options.formulation)
     geometry = meas.StationGeometry.from_stations(tracking.stations)
+
     setup = measurement_setup(strapdown, tracking, options)
     epoch_index, j, row_epoch, dt_row = setup.epoch_index, setup.j, setup.row_epoch, setup.dt_row
-    kinds, stations, z, sigma, rows, t_m = setup.kinds, setup.stations, setup.z, setup.sigma, setup.rows, setup.t_m
+    kinds, stations, z, sigma = setup.kinds, setup.stations, setup.z, setup.sigma
 
-    # hybrid: one error-term block per IMU unit that fed the data (a unit switch changes
-    # hybrid: one error-term block per IMU unit that fed the data (a unit switch changes
-    # the sensor errors, not the body rates); classical: one block (its labelled
-    # accelerations change platform at a switch — the formulation's own limitation)
+    # one error-term block per IMU unit that fed the data (a unit switch changes the
+    # sensor errors, not the body rates)
     feed = np.asarray(strapdown.unit, int)
     dominant = int(np.bincount(feed[feed > 0]).argmax()) if np.any(feed > 0) else 0
     feed = np.where(feed > 0, feed, dominant if dominant > 0 else 1)
-    if options.formulation == "hybrid" and len(np.unique(feed)) > 1:
+    if len(np.unique(feed)) > 1:
         units = tuple(int(u) for u in dict.fromkeys(feed.tolist()))     # in order of first use
         unit_index = np.zeros(len(feed), np.int64)
         for i, u in enumerate(units):
@@ -285,82 +310,51 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
         units, unit_index, first = (int(feed[0]),), None, [0]
     U = len(units)
     layout = build_layout(options, len(tracking.stations.name), stations[kinds == "range"], units)
-    n = layout.n
-    term_sig = options.term_sigmas()
 
-    # a-priori values (kept fixed across iterations: MAP Gauss–Newton) and the nominal's
+    # a-priori values (kept fixed across iterations: MAP Gauss–Newton)
     r_prior, v_prior, R_prior = initial.r_m50.copy(), initial.v_m50.copy(), inputs.q0_prior
-    r0, v0, R0 = r_prior.copy(), v_prior.copy(), R_prior
-    terms = np.zeros((U, 15))
-    bias = np.zeros(layout.n_stations)
     # platform orientation in M50 implied by the initial attitude (fixed relation to q0)
     R_x0_P = (inputs.q0_prior.inv() * Rotation.from_matrix(np.asarray(strapdown.C_platform_m50).T))
-    P0_full = np.concatenate([np.full(3, options.prior_position_m ** 2),
-                              np.full(3, options.prior_velocity_mps ** 2),
-                              np.full(3, (options.prior_attitude_arcsec * ARCSEC) ** 2),
-                              *[np.full(3, term_sig[name] ** 2) for _ in units for name in TERM_NAMES],
-                              np.full(layout.n_stations, options.prior_range_bias_m ** 2)])
-    P0 = np.diag(P0_full[layout.full_index])
-
-    history: list[float] = []
-    postfit_reject = np.zeros(len(rows), bool)
-    converged = False
+    P0 = prior_covariance(options, layout)
     Qs = _process_noise(t[epoch_index], layout, options)      # the same every iteration
     R_P_b = Rotation.from_quat(strapdown.q_platform_body[first], scalar_first=True)
     if unit_index is None:
         unit_index = np.zeros(len(t), np.int64)        # U = 1: the same arithmetic as no index
-    nominal = None
-    for iteration in range(1, options.max_iterations + 1):
-        C_mp = (R0 * R_x0_P).as_matrix()
-        if nominal is None and U > 1:                  # the attitude where later units take over
-            nominal = integrate(t, inputs.w_x, inputs.f_x, r0, v0, R0.as_quat(scalar_first=True), frames,
-                                gravity_degree=options.gravity_degree)
+
+    def nominal_at(point: InitialPoint, previous):
+        """The nominal integrated from ``point`` and the platform of each unit in M50."""
+        C_mp = (point.R0 * R_x0_P).as_matrix()
+        if previous is None and U > 1:                 # the attitude where later units take over
+            previous = integrate(t, inputs.w_x, inputs.f_x, point.r0, point.v0,
+                                 point.R0.as_quat(scalar_first=True), frames,
+                                 gravity_degree=options.gravity_degree)
         # each later unit's platform in M50: the body attitude where it takes over times its
         # resolver attitude there (from the previous nominal; the terms are small, so an
         # arcminute here is immaterial)
-        C_mps = np.stack([C_mp] + [(Rotation.from_quat(nominal.q[j_u], scalar_first=True) * R_P_b[u].inv())
+        C_mps = np.stack([C_mp] + [(Rotation.from_quat(previous.q[j_u], scalar_first=True) * R_P_b[u].inv())
                                    .as_matrix() for u, j_u in enumerate(first) if u > 0])
-        nominal = integrate(t, inputs.w_x, inputs.f_x, r0, v0, R0.as_quat(scalar_first=True), frames,
-                            C_m50_platform=C_mps, terms=[ErrorTerms.from_vector(x) for x in terms],
-                            gravity_degree=options.gravity_degree, unit_index=unit_index)
-        Phi_nn, Phi_ne = transition(nominal, C_mps, epoch_index, frames,
-                                    max_step_s=options.transition_step_s,
-                                    gravity_degree=options.gravity_degree, unit_index=unit_index)
-        Fs = _full_transitions(Phi_nn, Phi_ne, layout)
-        y_pre, H = _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames,
-                                   layout)
-        x0 = np.zeros(n)
-        full0 = np.concatenate([r_prior - r0, v_prior - v0, (R_prior * R0.inv()).as_rotvec(),
-                                -terms.ravel(), -bias])
-        x0[:] = full0[layout.full_index]
-        forward = _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options,
-                           layout)
-        kf, Xs, Ps, innov, nis, accepted, reason = forward
-        xs, Pss, _, _ = kf.rts_smoother(Xs, Ps, Fs, Qs)
-        dx0 = xs[0, :, 0]
-        ratio = float(np.max(np.abs(dx0) / np.sqrt(np.diag(Pss[0]))))
-        history.append(ratio)
-        postfit = y_pre - np.einsum("ri,ri->r", H, xs[row_epoch, :, 0])
-        if ratio < options.convergence_sigma:
-            converged = True
-            break
-        # apply the smoothed correction at t0, re-integrate, re-linearize
-        full = np.zeros(layout.full_n)
-        full[layout.full_index] = dx0
-        r0 = r0 + full[0:3]
-        v0 = v0 + full[3:6]
-        R0 = Rotation.from_rotvec(full[6:9]) * R0
-        terms = terms + full[N_NAV:layout.bias_offset].reshape(U, 15)
-        bias = bias + full[layout.bias_offset:]
-        postfit_reject = np.abs(postfit) > options.gate_sigma * sigma
-        postfit_reject &= accepted | (reason == "post-fit")
+        nom = integrate(t, inputs.w_x, inputs.f_x, point.r0, point.v0, point.R0.as_quat(scalar_first=True),
+                        frames, C_m50_platform=C_mps, terms=[ErrorTerms.from_vector(x) for x in point.terms],
+                        gravity_degree=options.gravity_degree, unit_index=unit_index)
+        return nom, C_mps
 
-    residuals = Residuals(t=t_m[rows], station=stations, kind=kinds, value=z, sigma=sigma,
-                          innovation=innov, nis=nis, postfit=postfit, accepted=accepted,
-                          reason=reason)
+    def linearize(state, point: InitialPoint):
+        nom, C_mps = state
+        Phi_nn, Phi_ne = transition(nom, C_mps, epoch_index, frames, max_step_s=options.transition_step_s,
+                                    gravity_degree=options.gravity_degree, unit_index=unit_index)
+        return _full_transitions(Phi_nn, Phi_ne, layout), None
+
+    def rows_at(state, point: InitialPoint):
+        return _linearize_rows(state[0], j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout)
+
+    prior = InitialPoint(r_prior.copy(), v_prior.copy(), R_prior, np.zeros((U, 15)), np.zeros(layout.n_stations))
+    sol = iterate(prior, lambda p, previous: nominal_at(p, previous and previous[0]), linearize, rows_at,
+                  P0, Qs, sigma, row_epoch, layout, options)
+    (nominal, C_mps), point = sol.state, sol.point
+    residuals = sol.residuals(setup)
     C_unit = list(C_mps)
-    return _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, terms, bias,
-                   C_unit, strapdown, residuals, iteration, converged, history, dominant)
+    return _result(options, layout, nominal, inputs, epoch_index, sol.Xs, sol.Ps, sol.xs, sol.Pss, point.terms,
+                   point.bias, C_unit, strapdown, residuals, sol.iterations, sol.converged, sol.history, dominant)
 
 
 @dataclass
@@ -368,8 +362,7 @@ class MeasurementSetup:
     """The tracking rows inside the data span (time-sorted) and the filter epochs: row r
     is tied to its nearest sample j[r] (epoch row_epoch[r]), dt_row = t_row − t[j]."""
 
-    t_m: np.ndarray
-    rows: np.ndarray
+    t_rows: np.ndarray
     j: np.ndarray
     epoch_index: np.ndarray
     row_epoch: np.ndarray
@@ -379,15 +372,13 @@ class MeasurementSetup:
     sigma: np.ndarray
     dt_row: np.ndarray
 
-    @property
-    def t_rows(self) -> np.ndarray:
-        return self.t_m[self.rows]
-
 
 def measurement_setup(strapdown: StrapdownData, tracking: Tracking, options: EstimatorOptions) -> MeasurementSetup:
-    """Rows and epochs shared by every formulation (the epoch grid at ``epoch_rate_hz``,
-    the first and last sample, and every row's sample)."""
+    """Rows and epochs shared by every formulation: each row inside the data span tied to
+    its nearest sample (an epoch), the epoch grid at ``epoch_rate_hz``, the first and last
+    sample; the σ the filter uses (:func:`measurement_sigma`)."""
     t = np.asarray(strapdown.t, float)
+    t_m = np.asarray(tracking.t, float)
     t_m = np.asarray(tracking.t, float)
     inside = (t_m >= t[0]) & (t_m <= t[-1])
     if not inside.any():
@@ -406,37 +397,32 @@ def measurement_setup(strapdown: StrapdownData, tracking: Tracking, options: Est
     kinds = np.asarray(tracking.kind, dtype=str)[rows]
     stations = np.asarray(tracking.station, int)[rows]
     z = np.asarray(tracking.value, float)[rows]
-    sigma = np.asarray(tracking.sigma, float)[rows]
+    sigma = measurement_sigma(kinds, np.asarray(tracking.sigma, float)[rows], options)
     dt_row = t_m[rows] - t[j]
-
-    return MeasurementSetup(t_m, rows, j, epoch_index, row_epoch, kinds, stations, z, sigma, dt_row)
+    return MeasurementSetup(t_m[rows], j, epoch_index, row_epoch, kinds, stations, z, sigma, dt_row)
 
 
 def prior_covariance(options: EstimatorOptions, layout: StateLayout) -> np.ndarray:
     """Diagonal P0 on the active states: initial position, velocity, attitude (hybrid) or
-    misalignment (classical), the error terms of each unit, the range biases."""
+    misalignment ε0 (classical), each unit's error terms, the range biases (stated σ)."""
     term_sig = options.term_sigmas()
     full = np.concatenate([np.full(3, options.prior_position_m ** 2),
                            np.full(3, options.prior_velocity_mps ** 2),
                            np.full(3, (options.prior_attitude_arcsec * ARCSEC) ** 2),
                            *[np.full(3, term_sig[name] ** 2) for _ in layout.units for name in TERM_NAMES],
-                           np.full(layout.n_stations, options.prior_range_bias_m ** 2)])
+                           options.range_bias_sigmas(layout.n_stations) ** 2])
     return np.diag(full[layout.full_index])
-
-
-def attitude_noise_body(options: EstimatorOptions) -> np.ndarray:
-    """Covariance (3, 3) of the resolver attitude's white error, body axes."""
-    return np.diag((np.asarray(options.attitude_noise_arcsec) * ARCSEC) ** 2)
 
 
 @dataclass
 class Solution:
-    """What :func:`iterate` returns: the final point and nominal (``aux`` what ``linearize``
-    returned besides Φ), the forward (Xs, Ps) and smoothed (xs, Pss) corrections, the rows'
-    innovations, NIS, post-fit residuals, acceptance and reasons, and the history."""
+    """What :func:`iterate` returns: the final point and its nominal ``state`` (what
+    ``nominal_at`` returned) with ``aux`` (what ``linearize`` returned besides Φ), the
+    forward (Xs, Ps) and smoothed (xs, Pss) corrections, the rows' innovations, NIS,
+    post-fit residuals, acceptance and reasons, and the iteration history."""
 
     point: "InitialPoint"
-    nominal: object
+    state: object
     aux: object
     Xs: np.ndarray
     Ps: np.ndarray
@@ -451,43 +437,78 @@ class Solution:
     converged: bool
     history: list
 
+    def residuals(self, setup: MeasurementSetup) -> Residuals:
+        return Residuals(t=setup.t_rows, station=setup.stations, kind=setup.kinds, value=setup.z,
+                         sigma=setup.sigma, innovation=self.innov, nis=self.nis, postfit=self.postfit,
+                         accepted=self.accepted, reason=self.reason)
 
-def iterate(point, nominal_at, linearize, rows_at, prior_offset, P0, Qs, sigma, row_epoch,
+
+def iterate(prior: "InitialPoint", nominal_at, linearize, rows_at, P0, Qs, sigma, row_epoch,
             layout: StateLayout, options: EstimatorOptions) -> Solution:
-    """The generic iterated filter–smoother (DESIGN.md, "Estimator formulations"): along the
-    nominal of ``point``, Φ (``linearize(nominal, point)`` → (Fs, aux)), the rows
-    (``rows_at(nominal, point)`` → (y, H)), filterpy's forward filter and RTS smoother;
-    the smoothed correction at t0 moves the point (``InitialPoint.moved``) and the nominal
-    is re-integrated, until the correction is below ``convergence_sigma`` of its σ.
-    The prior keeps its mean (``prior_offset(point)``: prior − point, MAP Gauss–Newton)."""
-    history: list = []
+    """The iterated filter–smoother every formulation uses (DESIGN.md, "Estimator
+    formulations"): along the nominal ``nominal_at(point, previous)``, Φ from
+    ``linearize(nominal, point)`` → (Fs, aux) and the rows from ``rows_at(nominal, point)``
+    → (y, H); filterpy's forward filter and RTS smoother; the smoothed correction at t0
+    moves the point by a damped Gauss–Newton step; until it is below ``convergence_sigma``
+    of its σ. The iteration starts at ``prior``, which keeps its mean (MAP Gauss–Newton)."""
+    def prior_offset(point: InitialPoint) -> np.ndarray:
+        """Prior mean − ``point`` in error-state coordinates (active states)."""
+        full0 = np.concatenate([prior.r0 - point.r0, prior.v0 - point.v0, (prior.R0 * point.R0.inv()).as_rotvec(),
+                                prior.terms.ravel() - point.terms.ravel(), prior.bias - point.bias])
+        return full0[layout.full_index]
+
+    point = prior
+    history: list[dict] = []
     postfit_reject = np.zeros(len(sigma), bool)
     converged = False
-    nominal = nominal_at(point)
+    P0_diag = np.diag(P0)
+    nominal = nominal_at(point, None)
     for iteration in range(1, options.max_iterations + 1):
         Fs, aux = linearize(nominal, point)
         y_pre, H = rows_at(nominal, point)
         x0 = prior_offset(point)
-        kf, Xs, Ps, innov, nis, accepted, reason = _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch,
-                                                            postfit_reject, options, layout)
+        forward = _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options,
+                           layout)
+        kf, Xs, Ps, innov, nis, accepted, reason = forward
         xs, Pss, _, _ = kf.rts_smoother(Xs, Ps, Fs, Qs)
         dx0 = xs[0, :, 0]
         ratio = float(np.max(np.abs(dx0) / np.sqrt(np.diag(Pss[0]))))
-        history.append(ratio)
         postfit = y_pre - np.einsum("ri,ri->r", H, xs[row_epoch, :, 0])
+        in_cost = ~postfit_reject          # every row this iteration offers (gated ones too)
+        cost = map_cost(x0, P0_diag, y_pre, sigma, in_cost)
+        step = {"iteration": iteration, "cost": cost, "max_correction_sigma": ratio,
+                "rows_in_cost": int(in_cost.sum())}
+        history.append(step)
         if ratio < options.convergence_sigma:
             converged = True
             break
         if iteration == options.max_iterations:
-            break          # unconverged: this nominal ⊕ this correction (applied once)
+            break        # unconverged: the result is this nominal ⊕ this correction (applied once)
+        # damped Gauss–Newton: the largest step α·dx0 (α = 1, ½, ¼ …) that does not increase
+        # the MAP cost on the same rows; the nominal is re-integrated there and re-linearized
         full = np.zeros(layout.full_n)
         full[layout.full_index] = dx0
-        point = point.moved(full, layout)
-        nominal = nominal_at(point)
+        for alpha in LINE_SEARCH_STEPS:
+            trial = point.moved(alpha * full, layout)
+            trial_nominal = nominal_at(trial, nominal)
+            trial_cost = map_cost(prior_offset(trial), P0_diag, rows_at(trial_nominal, trial)[0],
+                                  sigma, in_cost)
+            if trial_cost <= cost:
+                break
+        else:
+            step["step"] = 0.0
+            break        # no step lowers the cost: stop (not converged) rather than climb
+        step["step"] = alpha
+        step["cost_after_step"] = trial_cost
+        point, nominal = trial, trial_nominal
         postfit_reject = np.abs(postfit) > options.gate_sigma * sigma
         postfit_reject &= accepted | (reason == "post-fit")
     return Solution(point, nominal, aux, Xs, Ps, xs, Pss, innov, nis, postfit, accepted, reason,
                     iteration, converged, history)
+
+
+LINE_SEARCH_STEPS = (1.0, 0.5, 0.25, 0.125, 0.0625, 0.03125)
+"""Step lengths tried, in order, for the damped Gauss–Newton update."""
 
 
 @dataclass(frozen=True)
@@ -507,6 +528,36 @@ class InitialPoint:
         return InitialPoint(self.r0 + full[0:3], self.v0 + full[3:6], Rotation.from_rotvec(full[6:9]) * self.R0,
                             self.terms + full[N_NAV:layout.bias_offset].reshape(U, 15),
                             self.bias + full[layout.bias_offset:])
+
+
+def map_cost(prior_offset: np.ndarray, prior_variance: np.ndarray, residuals: np.ndarray,
+             sigma: np.ndarray, rows: np.ndarray) -> float:
+    """MAP cost of a nominal (no process noise along it): Σ (x̂⁻ − x)²/σ₀² over the active
+    states (P0 is diagonal) + Σ (z − h(x))²/σ² over ``rows`` — what each damped
+    Gauss–Newton step must not increase (Bell 1994, the iterated Kalman smoother as
+    Gauss–Newton; the step length by backtracking, Nocedal & Wright §3.1)."""
+    return float(np.sum(prior_offset ** 2 / prior_variance)
+                 + np.sum((residuals[rows] / sigma[rows]) ** 2))
+
+
+def attitude_noise_body(strapdown: StrapdownData, index: np.ndarray, options: EstimatorOptions) -> np.ndarray:
+    """(E, 3, 3) body-axis covariance of the white resolver error in the attitude at the
+    samples ``index``: the gimbal geometry's full 3×3 (:mod:`estimator.gimbals`, at the
+    fitted gimbal attitude) times the preprocessor's noise gain there (its smoothing and
+    interpolation response; 1 when the data do not say)."""
+    W = resolver_attitude_covariance(strapdown.q_platform_body[index], math.radians(options.navbase_pitch_deg),
+                                     options.resolver_sigma_arcsec * ARCSEC)
+    if strapdown.attitude_noise_gain is not None:
+        W = W * np.asarray(strapdown.attitude_noise_gain, float)[index, None, None]
+    return W
+
+
+def measurement_sigma(kinds: np.ndarray, sigma: np.ndarray, options: EstimatorOptions) -> np.ndarray:
+    """The σ of each row the filter uses: the radar's, and for range rate also the white
+    velocity (quantization) error of the nominal, q/√12 per axis along the unit line of
+    sight (∂ρ̇/∂v has unit norm)."""
+    sig_q = options.velocity_quantum_mps / math.sqrt(12.0)
+    return np.where(kinds == "range_rate", np.hypot(sigma, sig_q), sigma)
 
 
 def _full_transitions(Phi_nn, Phi_ne, layout: StateLayout) -> np.ndarray:
@@ -644,21 +695,15 @@ def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, term
     t_e = nominal.t[epoch_index]
     R_nom = Rotation.from_quat(nominal.q[epoch_index], scalar_first=True)
     sig_q = options.velocity_quantum_mps / math.sqrt(12.0)
-    W_body = np.diag((np.asarray(options.attitude_noise_arcsec) * ARCSEC) ** 2)
-    C_x_b = inputs.C_x_body[epoch_index] if inputs.C_x_body is not None else None
+    W_body = attitude_noise_body(strapdown, epoch_index, options)
 
     def history_of(X, P) -> StateHistory:
         full_x = np.zeros((E, full_n))
         full_x[:, idx] = X[:, :, 0]
         full_P = np.zeros((E, full_n, full_n))
         full_P[:, idx[:, None], idx[None, :]] = P
-        R_x = Rotation.from_rotvec(full_x[:, 6:9]) * R_nom
-        R_b = R_x if C_x_b is None else R_x * C_x_b
+        R_b = Rotation.from_rotvec(full_x[:, 6:9]) * R_nom
         Pn = full_P[:, :N_NAV, :N_NAV].copy()
-        if options.formulation == "classical_no_misalignment":
-            # the attitude is the gimbal attitude: its error is ε0 plus the drift, unestimated
-            grow = (options.prior_gyro_bias_deg_h * DEG_H * (t_e - t_e[0])) ** 2
-            Pn[:, 6:9, 6:9] = ((options.prior_attitude_arcsec * ARCSEC) ** 2 + grow)[:, None, None] * np.eye(3)
         Pn[:, 3:6, 3:6] += sig_q ** 2 * np.eye(3)
         C = R_b.as_matrix()
         Pn[:, 6:9, 6:9] += C @ W_body @ np.transpose(C, (0, 2, 1))
@@ -681,15 +726,8 @@ def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, term
             sl = slice(N_NAV + 15 * u + 3 * b, N_NAV + 15 * u + 3 * b + 3)
             out_terms[name] = (terms[u, 3 * b:3 * b + 3] + full_x0[sl], sd[sl])
         # the platform misalignment ε0 in nominal-platform axes: C_M50_P' = exp([ε×])·C_M50_P
-        if options.formulation == "classical_no_misalignment":
-            eps = np.zeros(3)
-            eps_sig = np.full(3, options.prior_attitude_arcsec * ARCSEC)
-        else:
-            R_mp_est = Rotation.from_rotvec(full_x0[6:9]) * Rotation.from_matrix(C_unit[u])
-            eps_m50 = (R_mp_est * Rotation.from_matrix(C_pm_nominal)).as_rotvec()
-            eps = C_pm_nominal @ eps_m50
-            eps_sig = np.sqrt(np.abs(np.diag(C_pm_nominal @ full_P0[6:9, 6:9] @ C_pm_nominal.T)))
-        out_terms["misalignment"] = (eps, eps_sig)
+        R_mp_est = Rotation.from_rotvec(full_x0[6:9]) * Rotation.from_matrix(C_unit[u])
+        out_terms["misalignment"] = misalignment_estimate(R_mp_est, full_P0[6:9, 6:9], C_pm_nominal)
         by_unit[int(unit)] = out_terms
     main_unit = dominant if dominant in by_unit else int(layout.units[0])
     nb = layout.n_stations
@@ -700,6 +738,14 @@ def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, term
                     range_bias_m=bias_out, range_bias_sigma_m=sd[layout.bias_offset:layout.bias_offset + nb],
                     residuals=residuals, iterations=iterations, converged=converged,
                     history=history, options_json=json.dumps(options.model_dump(mode="json")))
+
+
+def misalignment_estimate(R_m50_P_est: Rotation, P_m50: np.ndarray, C_pm_nominal: np.ndarray):
+    """ε0 and its 1σ in nominal-platform axes (C_M50_P' = exp([ε×])·C_M50_P) from the
+    estimated platform C_M50_P' and the covariance (M50 axes) of its correction."""
+    eps_m50 = (R_m50_P_est * Rotation.from_matrix(C_pm_nominal)).as_rotvec()
+    return (C_pm_nominal @ eps_m50,
+            np.sqrt(np.abs(np.diag(C_pm_nominal @ P_m50 @ C_pm_nominal.T))))
 
 
 # ------------------------------------------------------------------------- files
