@@ -107,6 +107,20 @@ def classical_inputs(strapdown: StrapdownData) -> ClassicalInputs:
 
 
 @njit(cache=True)
+def _rotated(e, C0):
+    """exp([e×])·C0 (Rodrigues)."""
+    a = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+    if a < 1e-12:
+        return C0.copy()
+    kx, ky, kz = e[0] / a, e[1] / a, e[2] / a
+    s, c = math.sin(a), math.cos(a)
+    R = np.array([[c + kx * kx * (1 - c), kx * ky * (1 - c) - kz * s, kx * kz * (1 - c) + ky * s],
+                  [ky * kx * (1 - c) + kz * s, c + ky * ky * (1 - c), ky * kz * (1 - c) - kx * s],
+                  [kz * kx * (1 - c) - ky * s, kz * ky * (1 - c) + kx * s, c + kz * kz * (1 - c)]])
+    return R @ C0
+
+
+@njit(cache=True)
 def _mechanize_kernel(t, V, f, same, r0, v0, C0, T, Cg, degree, r_out, v_out, a_out, fc_out, eps_out):
     """The Δv mechanization of the module docstring; C0 = C_M50_P'(t0), T (5, 3) terms."""
     n = t.shape[0]
@@ -120,12 +134,7 @@ def _mechanize_kernel(t, V, f, same, r0, v0, C0, T, Cg, degree, r_out, v_out, a_
         for i in range(3):
             d0[i] = T[0, i] + T[3, i] * f[k, i] + T[4, i] * f[k, i] * f[k, i]
             fc[i] = (f[k, i] - T[1, i]) / (1.0 + T[2, i])
-        # platform attitude at t_k: exp([ε×])·C0 to first order in the drift angle (≤ 1e-3 rad)
-        C = C0.copy()
-        for i in range(3):
-            C[0, i] += eps[1] * C0[2, i] - eps[2] * C0[1, i]
-            C[1, i] += eps[2] * C0[0, i] - eps[0] * C0[2, i]
-            C[2, i] += eps[0] * C0[1, i] - eps[1] * C0[0, i]
+        C = _rotated(eps, C0)                      # the platform at t_k: exp([ε_d×])·C0
         a = C @ fc
         for i in range(3):
             r_out[k, i] = r[i]
@@ -138,13 +147,8 @@ def _mechanize_kernel(t, V, f, same, r0, v0, C0, T, Cg, degree, r_out, v_out, a_
         h = t[k + 1] - t[k]
         for i in range(3):
             d1[i] = T[0, i] + T[3, i] * f[k + 1, i] + T[4, i] * f[k + 1, i] * f[k + 1, i]
-        dd = C0 @ (0.5 * h * (d0 + d1))
-        em = eps + 0.5 * dd
-        Cm = C0.copy()
-        for i in range(3):
-            Cm[0, i] += em[1] * C0[2, i] - em[2] * C0[1, i]
-            Cm[1, i] += em[2] * C0[0, i] - em[0] * C0[2, i]
-            Cm[2, i] += em[0] * C0[1, i] - em[1] * C0[0, i]
+        dd = C0 @ (0.5 * h * (d0 + d1))            # C0·∫d: the drift angle, P axes, in M50
+        Cm = _rotated(eps + 0.5 * dd, C0)
         dV = np.empty(3)
         J = np.empty(3)
         for i in range(3):

@@ -141,29 +141,74 @@ def test_hybrid_is_independent_of_the_platform_misalignment(sts1_truth, tmp_path
         assert runs[label]["within_3sigma_fraction"] >= 0.95
 
 
-def test_classical_recovers_the_misalignment_and_without_it_follows_it(sts1_truth, tmp_path):
+def _attitude_error_m50(result) -> np.ndarray:
+    """BET attitude error (M50 axes, C_true = exp([δθ×])·C_BET) at the epochs, rad."""
+    from sim.score import estimate_errors
+    est = result.estimate
+    return estimate_errors(est.smoothed, est.t, result.truth)["att"]
+
+
+def test_classical_recovers_the_misalignment_and_without_it_its_attitude_error_is_eps(sts1_truth, tmp_path):
+    """classical: ε0 estimated against the sensors' drawn ε0, |z| ≤ 3 per axis, at 0.1°, 1°
+    and 5° per axis. classical_no_misalignment (δe dropped, drift kept): its attitude error
+    is the misalignment — the mean BET attitude error (M50) against the drawn ε0 mapped to
+    M50 (C_M50_P·ε0, the sensors' value: an independent reference) has slope 1 over
+    ε0 = 0…5° per axis, and its tracked position error grows with ε0."""
     eps_deg = [0.0, 0.1, 1.0, 5.0]
     classical, plain = {}, {}
     for e in eps_deg:
         fixed = {"sensors.platform_imu.fixed.misalignment_arcsec": [e * 3600.0] * 3,
                  "estimate.prior_attitude_arcsec": max(e, 0.01) * 3600.0}
-        if e in (0.1, 1.0):
+        if e > 0.0:
             classical[e] = run_variant(sts1_truth, tmp_path, f"cl{e}", **fixed,
                                        **{"estimate.formulation": "classical"}).summary
         plain[e] = run_variant(sts1_truth, tmp_path, f"nm{e}", **fixed,
-                               **{"estimate.formulation": "classical_no_misalignment"}).summary
+                               **{"estimate.formulation": "classical_no_misalignment"})
     for e, s in classical.items():
-        z = s["terms"]["misalignment"]["z"]
-        print(f"\nclassical ε0 = {e}°: estimated {np.round(s['terms']['misalignment']['estimate'], 1)}″, z {np.round(z, 2)}")
-        assert max(map(abs, z)) <= 3.0
-    mag = np.sqrt(3.0) * np.array(eps_deg)
-    att = np.array([plain[e]["bet"]["att_rms_deg"] for e in eps_deg])
-    pos = np.array([plain[e]["bet"]["tracked_pos_rms_m"] for e in eps_deg])
-    slope = np.polyfit(mag, att, 1)[0]
-    print(f"\nclassical_no_misalignment: |ε0| {mag} deg → attitude rms {np.round(att, 4)} deg "
-          f"(slope {slope:.4f}), tracked position rms {np.round(pos, 1)} m")
-    assert 0.9 <= slope <= 1.1
+        m = s["terms"]["misalignment"]
+        print(f"\nclassical ε0 = {e}°: estimated {np.round(m['estimate'], 1)}″ (true {np.round(m['true'], 1)}), "
+              f"z {np.round(m['z'], 2)}")
+        assert max(map(abs, m["z"])) <= 3.0
+    x, y = [], []
+    for e, r in plain.items():
+        C_pm = np.asarray(r.preprocessed.strapdown.C_platform_m50, float)
+        eps0 = C_pm.T @ (np.asarray(r.summary["terms"]["misalignment"]["true"], float) * np.pi / 648000.0)
+        x.append(eps0)
+        y.append(_attitude_error_m50(r).mean(axis=0))
+    x, y = np.concatenate(x), np.concatenate(y)
+    slope = float(x @ y / (x @ x))
+    resid = np.abs(y - slope * x).max() * 648000.0 / np.pi
+    pos = np.array([plain[e].summary["bet"]["tracked_pos_rms_m"] for e in eps_deg])
+    print(f"\nclassical_no_misalignment: attitude error vs drawn ε0 slope {slope:.5f}, largest "
+          f"residual {resid:.1f}″; tracked position rms {np.round(pos, 2)} m at ε0 {eps_deg}°")
+    assert abs(slope - 1.0) <= 2e-3
+    assert resid <= 60.0          # the unestimated drift part of ε(t) and the resolver noise
     assert np.all(np.diff(pos) > 0.0)
+
+
+def test_classical_and_hybrid_bets_differ_within_their_sigma(nominal, sts1_truth, tmp_path):
+    """Two code paths, not one: the classical BET (labelled Δv, gimbal attitude) differs
+    from the hybrid's (body data, integrated attitude) by more than the 4e-7 m of the first
+    implementation's f_P = C_P_b·f_b (one computation twice) — here by the two
+    mechanizations (1.1 mm open loop over the entry) and each iteration's stopping
+    tolerance (0.01σ) — and by far less than either σ."""
+    from scipy.spatial.transform import Rotation
+    cl = run_variant(sts1_truth, tmp_path, "classical", **{"estimate.formulation": "classical"})
+    h, c = nominal.estimate.smoothed, cl.estimate.smoothed
+    assert np.array_equal(nominal.estimate.t, cl.estimate.t)
+    dr = np.linalg.norm(h.r_m50 - c.r_m50, axis=1)
+    da = np.linalg.norm((Rotation.from_quat(h.q_m50_body, scalar_first=True)
+                         * Rotation.from_quat(c.q_m50_body, scalar_first=True).inv()).as_rotvec(), axis=1)
+    sig_r = np.sqrt(np.minimum(np.trace(h.P[:, :3, :3], axis1=1, axis2=2), np.trace(c.P[:, :3, :3], axis1=1, axis2=2)))
+    sig_a = np.sqrt(np.minimum(np.trace(h.P[:, 6:, 6:], axis1=1, axis2=2), np.trace(c.P[:, 6:, 6:], axis1=1, axis2=2)))
+    print(f"\nclassical − hybrid BET: |Δr| max {dr.max():.3f} m (rms {np.sqrt(np.mean(dr ** 2)):.3f}), "
+          f"max |Δr|/σ {np.max(dr / sig_r):.4f}; |Δθ| max {da.max() * 648000 / np.pi:.4f}″, "
+          f"max |Δθ|/σ {np.max(da / sig_a):.5f}")
+    assert dr.max() > 1e-3
+    assert np.max(dr / sig_r) <= 0.005
+    assert np.max(da / sig_a) <= 0.002
+    for s in (nominal.summary, cl.summary):
+        assert s["bet"]["within_3sigma_fraction"] >= 0.99
 
 
 # ------------------------------------------------------------------ robustness
