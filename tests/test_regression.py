@@ -116,21 +116,29 @@ def test_acip_clock_offset_is_found_from_the_data(suite):
     assert abs(m["acip.clock_offset_error_ms"]) <= 2.0
 
 
-def test_misalignment_sweep_hybrid_independent_classical_not(suite):
+def test_misalignment_sweep_hybrid_independent_classical_solves_it(suite):
+    """The paper's comparison, on the misalignment sweep (ε0 = 0 … 5° per axis, one run per
+    point): the hybrid is independent of ε0; the classical formulation (its own code path)
+    solves ε0 (|z| ≤ 3) and, with ε solved, matches the hybrid's tracked accuracy (the two
+    are equivalent to first order: the hybrid's δθ(t0) is ε0; measured ≤ 0.1 % apart at 0
+    and 5°); without the ε states (drift kept) it equals the hybrid within 1.2× at ε0 = 0,
+    its attitude error follows ε0 one-to-one and its tracked position error grows with it."""
     m = suite("misalignment_sweep")
     eps = sorted({k[len("sweep."):k.index("deg.")] for k in m if "deg." in k}, key=float)  # |ε0|, deg
     base = {k.split(".hybrid.")[1]: v for k, v in m.items() if k.startswith(f"sweep.{eps[0]}deg.hybrid.")}
-    for e in eps[1:]:
+    for e in eps:
         h = {k.split(".hybrid.")[1]: v for k, v in m.items() if k.startswith(f"sweep.{e}deg.hybrid.")}
         for key in ("tracked_pos_rms_m", "tracked_vel_rms_mps", "tracked_att_rms_deg", "att_rms_deg"):
             assert abs(h[key] / base[key] - 1.0) <= 0.10, (e, key)
+            assert abs(m[f"sweep.{e}deg.classical.{key}"] / h[key] - 1.0) <= 0.005, (e, key)
         if float(e) <= 1.8:
             for key in ("pos_rms_m", "vel_rms_mps"):
                 assert abs(h[key] / base[key] - 1.0) <= 0.10, (e, key)
         else:   # 5° per axis: the platform's own error terms point elsewhere in M50 (reported)
             assert h["pos_rms_m"] <= 1.5 * h["sigma_pos_rms_m"]
-        if float(e) <= 1.8:
-            assert m[f"sweep.{e}deg.classical.misalignment_z_max"] <= 3.0
+        assert m[f"sweep.{e}deg.classical.misalignment_z_max"] <= 3.0
+    assert (m[f"sweep.{eps[0]}deg.classical_no_misalignment.tracked_pos_rms_m"]
+            <= 1.2 * base["tracked_pos_rms_m"])
     assert 0.9 <= m["sweep.classical_no_misalignment.att_slope"] <= 1.1
     pos = [m[f"sweep.{e}deg.classical_no_misalignment.tracked_pos_rms_m"] for e in eps]
     assert np.all(np.diff(pos) > 0.0)

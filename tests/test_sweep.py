@@ -31,6 +31,7 @@ def test_a_sweep_point_is_the_single_run(tmp_path, capsys):
     assert point["value"] == 8.0
     for key in ("pos_rms_m", "tracked_pos_rms_m", "att_rms_deg", "within_3sigma_fraction"):
         assert point["classical_no_misalignment"][key] == single["bet"][key], key
+    # the scenario's drawn ε0 (36″ per axis) is unmodelled without the ε states
     assert point["hybrid"]["tracked_pos_rms_m"] < point["classical_no_misalignment"]["tracked_pos_rms_m"]
 
 
