@@ -298,7 +298,8 @@ def transition(nominal: ClassicalNominal, C0: np.ndarray, epoch_index, frames, *
 
 def attitude_history(nominal: ClassicalNominal, inputs: ClassicalInputs, D: np.ndarray,
                      epoch_index, full_x, full_P, W_body, prior_eps_var: float | None):
-    """The corrected gimbal attitude on the epochs and its covariance (module docstring).
+    """The corrected gimbal attitude on the epochs, its covariance (module docstring) and
+    its cross-covariance (E, 6, 3) with [δr, δv].
 
     full_x (E, F), full_P (E, F, F) in full-layout coordinates (zeros where inactive);
     prior_eps_var: the ε0 prior variance added when δe is not a state, else None."""
@@ -309,12 +310,14 @@ def attitude_history(nominal: ClassicalNominal, inputs: ClassicalInputs, D: np.n
     d_eps = np.einsum("eij,ej->ei", M, full_x)
     R_plat = Rotation.from_quat(nominal.q[epoch_index], scalar_first=True)
     R_b = Rotation.from_rotvec(d_eps) * R_plat * inputs.R_P_b[epoch_index]
-    P_att = M @ full_P @ np.transpose(M, (0, 2, 1))
+    MT = np.transpose(M, (0, 2, 1))
+    P_att = M @ full_P @ MT
+    P_cross = full_P[:, 0:6, :] @ MT                # [δr, δv] with the attitude correction
     if prior_eps_var is not None:
         P_att = P_att + prior_eps_var * np.eye(3)
     C = R_b.as_matrix()
     P_att = P_att + C @ W_body @ np.transpose(C, (0, 2, 1))
-    return R_b, P_att
+    return R_b, P_att, P_cross
 
 
 # ------------------------------------------------------------------ the estimator
@@ -375,11 +378,13 @@ def _result(options, layout, inputs, strapdown, epoch_index, sol, unit, residual
         full_x[:, idx] = X[:, :, 0]
         full_P = np.zeros((E, full_n, full_n))
         full_P[:, idx[:, None], idx[None, :]] = P
-        R_b, P_att = attitude_history(nominal, inputs, D, epoch_index, full_x, full_P, W_body, prior_eps)
+        R_b, P_att, P_cross = attitude_history(nominal, inputs, D, epoch_index, full_x, full_P, W_body, prior_eps)
         Pn = np.zeros((E, N_NAV, N_NAV))
         Pn[:, :6, :6] = full_P[:, :6, :6]
         Pn[:, 3:6, 3:6] += sig_q ** 2 * np.eye(3)
-        Pn[:, 6:9, 6:9] = P_att          # the attitude's cross-covariance with r, v: not reported
+        Pn[:, 6:9, 6:9] = P_att
+        Pn[:, 0:6, 6:9] = P_cross
+        Pn[:, 6:9, 0:6] = np.transpose(P_cross, (0, 2, 1))
         return StateHistory(r_m50=nominal.r[epoch_index] + full_x[:, 0:3],
                             v_m50=nominal.v[epoch_index] + full_x[:, 3:6],
                             q_m50_body=R_b.as_quat(scalar_first=True), P=Pn)
