@@ -43,7 +43,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Callable, Literal
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
@@ -316,6 +316,7 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     # platform orientation in M50 implied by the initial attitude (fixed relation to q0)
     R_x0_P = (inputs.q0_prior.inv() * Rotation.from_matrix(np.asarray(strapdown.C_platform_m50).T))
     P0 = prior_covariance(options, layout)
+
     Qs = _process_noise(t[epoch_index], layout, options)      # the same every iteration
     R_P_b = Rotation.from_quat(strapdown.q_platform_body[first], scalar_first=True)
     if unit_index is None:
@@ -324,14 +325,15 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     def nominal_at(point: InitialPoint, previous):
         """The nominal integrated from ``point`` and the platform of each unit in M50."""
         C_mp = (point.R0 * R_x0_P).as_matrix()
-        if previous is None and U > 1:                 # the attitude where later units take over
-            previous = integrate(t, inputs.w_x, inputs.f_x, point.r0, point.v0,
-                                 point.R0.as_quat(scalar_first=True), frames,
-                                 gravity_degree=options.gravity_degree)
+        prev = None if previous is None else previous[0]
+        if prev is None and U > 1:                     # the attitude where later units take over
+            prev = integrate(t, inputs.w_x, inputs.f_x, point.r0, point.v0,
+                             point.R0.as_quat(scalar_first=True), frames,
+                             gravity_degree=options.gravity_degree)
         # each later unit's platform in M50: the body attitude where it takes over times its
         # resolver attitude there (from the previous nominal; the terms are small, so an
         # arcminute here is immaterial)
-        C_mps = np.stack([C_mp] + [(Rotation.from_quat(previous.q[j_u], scalar_first=True) * R_P_b[u].inv())
+        C_mps = np.stack([C_mp] + [(Rotation.from_quat(prev.q[j_u], scalar_first=True) * R_P_b[u].inv())
                                    .as_matrix() for u, j_u in enumerate(first) if u > 0])
         nom = integrate(t, inputs.w_x, inputs.f_x, point.r0, point.v0, point.R0.as_quat(scalar_first=True),
                         frames, C_m50_platform=C_mps, terms=[ErrorTerms.from_vector(x) for x in point.terms],
@@ -342,20 +344,35 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
         nom, C_mps = state
         Phi_nn, Phi_ne = transition(nom, C_mps, epoch_index, frames, max_step_s=options.transition_step_s,
                                     gravity_degree=options.gravity_degree, unit_index=unit_index)
-        return _full_transitions(Phi_nn, Phi_ne, layout), None
+        y, H = _linearize_rows(nom, j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout)
+        return _full_transitions(Phi_nn, Phi_ne, layout), y, H
 
-    def rows_at(state, point: InitialPoint):
-        return _linearize_rows(state[0], j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout)
+    def prior_offset(point: InitialPoint) -> np.ndarray:
+        """Prior mean − ``point`` in error-state coordinates (active states)."""
+        full0 = np.concatenate([r_prior - point.r0, v_prior - point.v0, (R_prior * point.R0.inv()).as_rotvec(),
+                                -point.terms.ravel(), -point.bias])
+        return full0[layout.full_index]
 
-    prior = InitialPoint(r_prior.copy(), v_prior.copy(), R_prior, np.zeros((U, 15)), np.zeros(layout.n_stations))
-    sol = iterate(prior, lambda p, previous: nominal_at(p, previous and previous[0]), linearize, rows_at,
-                  P0, Qs, sigma, row_epoch, layout, options)
-    (nominal, C_mps), point = sol.state, sol.point
-    residuals = sol.residuals(setup)
-    C_unit = list(C_mps)
-    return _result(options, layout, nominal, inputs, epoch_index, sol.Xs, sol.Ps, sol.xs, sol.Pss, point.terms,
-                   point.bias, C_unit, strapdown, residuals, sol.iterations, sol.converged, sol.history, dominant)
+    def residuals_at(state, point: InitialPoint) -> np.ndarray:
+        return _linearize_rows(state[0], j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout)[0]
 
+    def moved(point: InitialPoint, dx: np.ndarray) -> InitialPoint:
+        full = np.zeros(layout.full_n)
+        full[layout.full_index] = dx
+        return point.moved(full, layout)
+
+    start = InitialPoint(r_prior.copy(), v_prior.copy(), R_prior, np.zeros((U, 15)), np.zeros(layout.n_stations))
+    problem = Problem(start=start, nominal_at=nominal_at, linearize=linearize, residuals=residuals_at,
+                      prior_offset=prior_offset, moved=moved)
+    out = iterate(problem, P0, Qs, sigma, row_epoch, options, layout)
+    residuals = out.residuals(setup)
+    nominal, C_mps = out.state
+    return _result(options, layout, nominal, inputs, epoch_index, out.Xs, out.Ps, out.xs, out.Pss,
+                   out.point.terms, out.point.bias, list(C_mps), strapdown, residuals, out.iterations,
+                   out.converged, out.history, dominant)
+
+
+# ------------------------------------------------------------------------- shared by the formulations
 
 @dataclass
 class MeasurementSetup:
@@ -378,7 +395,6 @@ def measurement_setup(strapdown: StrapdownData, tracking: Tracking, options: Est
     its nearest sample (an epoch), the epoch grid at ``epoch_rate_hz``, the first and last
     sample; the σ the filter uses (:func:`measurement_sigma`)."""
     t = np.asarray(strapdown.t, float)
-    t_m = np.asarray(tracking.t, float)
     t_m = np.asarray(tracking.t, float)
     inside = (t_m >= t[0]) & (t_m <= t[-1])
     if not inside.any():
@@ -414,62 +430,78 @@ def prior_covariance(options: EstimatorOptions, layout: StateLayout) -> np.ndarr
     return np.diag(full[layout.full_index])
 
 
-@dataclass
-class Solution:
-    """What :func:`iterate` returns: the final point and its nominal ``state`` (what
-    ``nominal_at`` returned) with ``aux`` (what ``linearize`` returned besides Φ), the
-    forward (Xs, Ps) and smoothed (xs, Pss) corrections, the rows' innovations, NIS,
-    post-fit residuals, acceptance and reasons, and the iteration history."""
+def misalignment_estimate(R_m50_P_est: Rotation, P_m50: np.ndarray, C_pm_nominal: np.ndarray):
+    """ε0 and its 1σ in nominal-platform axes (C_M50_P' = exp([ε×])·C_M50_P) from the
+    estimated platform C_M50_P' and the covariance (M50 axes) of its correction."""
+    eps_m50 = (R_m50_P_est * Rotation.from_matrix(C_pm_nominal)).as_rotvec()
+    return (C_pm_nominal @ eps_m50,
+            np.sqrt(np.abs(np.diag(C_pm_nominal @ P_m50 @ C_pm_nominal.T))))
 
-    point: "InitialPoint"
+
+# ------------------------------------------------------------------------- the generic iteration
+
+@dataclass
+class Problem:
+    """What a formulation hands the generic iteration (:func:`iterate`). ``point`` is the
+    formulation's own record of what the iteration moves (its initial state, error terms,
+    biases); ``state`` is whatever :attr:`nominal_at` returns (the integrated nominal and
+    what its linearization needs)."""
+
+    start: object
+    nominal_at: Callable          # (point, previous state or None) → state
+    linearize: Callable           # (state, point) → (Φ (E, n, n), pre-fit residuals y (R,), H (R, n))
+    residuals: Callable           # (state, point) → pre-fit residuals y (R,) (no Jacobians)
+    prior_offset: Callable        # point → prior mean − point, (n,) error-state coordinates
+    moved: Callable               # (point, δx (n,)) → the point corrected by δx
+
+
+@dataclass
+class IterationResult:
+    """The last iteration: its point and nominal state, filtered (Xs, Ps) and smoothed
+    (xs, Pss) error states per epoch, the residual rows, and the history."""
+
+    point: object
     state: object
-    aux: object
     Xs: np.ndarray
     Ps: np.ndarray
     xs: np.ndarray
     Pss: np.ndarray
-    innov: np.ndarray
+    innovation: np.ndarray
     nis: np.ndarray
     postfit: np.ndarray
     accepted: np.ndarray
     reason: np.ndarray
     iterations: int
     converged: bool
-    history: list
+    history: list[dict]
 
-    def residuals(self, setup: MeasurementSetup) -> Residuals:
+    def residuals(self, setup: "MeasurementSetup") -> Residuals:
+        """The residual rows of the last iteration, with the rows of ``setup``."""
         return Residuals(t=setup.t_rows, station=setup.stations, kind=setup.kinds, value=setup.z,
-                         sigma=setup.sigma, innovation=self.innov, nis=self.nis, postfit=self.postfit,
+                         sigma=setup.sigma, innovation=self.innovation, nis=self.nis, postfit=self.postfit,
                          accepted=self.accepted, reason=self.reason)
 
 
-def iterate(prior: "InitialPoint", nominal_at, linearize, rows_at, P0, Qs, sigma, row_epoch,
-            layout: StateLayout, options: EstimatorOptions) -> Solution:
-    """The iterated filter–smoother every formulation uses (DESIGN.md, "Estimator
-    formulations"): along the nominal ``nominal_at(point, previous)``, Φ from
-    ``linearize(nominal, point)`` → (Fs, aux) and the rows from ``rows_at(nominal, point)``
-    → (y, H); filterpy's forward filter and RTS smoother; the smoothed correction at t0
-    moves the point by a damped Gauss–Newton step; until it is below ``convergence_sigma``
-    of its σ. The iteration starts at ``prior``, which keeps its mean (MAP Gauss–Newton)."""
-    def prior_offset(point: InitialPoint) -> np.ndarray:
-        """Prior mean − ``point`` in error-state coordinates (active states)."""
-        full0 = np.concatenate([prior.r0 - point.r0, prior.v0 - point.v0, (prior.R0 * point.R0.inv()).as_rotvec(),
-                                prior.terms.ravel() - point.terms.ravel(), prior.bias - point.bias])
-        return full0[layout.full_index]
-
-    point = prior
+def iterate(problem: Problem, P0: np.ndarray, Qs: np.ndarray, sigma: np.ndarray, row_epoch: np.ndarray,
+            options: EstimatorOptions, layout: StateLayout) -> IterationResult:
+    """Iterated filter–smoother, any formulation: filterpy forward pass (scalar updates,
+    NIS gating) and RTS smoother on the linearization about the nominal; the smoothed
+    correction at t0 moves the point by a damped Gauss–Newton step (the largest of
+    :data:`LINE_SEARCH_STEPS` that does not raise :func:`map_cost` on the same rows); stop
+    when every correction is below ``convergence_sigma`` of its σ, after
+    ``max_iterations`` (the result is then the last nominal ⊕ its own correction: each
+    correction carried once), or when no step lowers the cost."""
     history: list[dict] = []
     postfit_reject = np.zeros(len(sigma), bool)
     converged = False
     P0_diag = np.diag(P0)
-    nominal = nominal_at(point, None)
+    point = problem.start
+    state = problem.nominal_at(point, None)
     for iteration in range(1, options.max_iterations + 1):
-        Fs, aux = linearize(nominal, point)
-        y_pre, H = rows_at(nominal, point)
-        x0 = prior_offset(point)
-        forward = _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options,
-                           layout)
-        kf, Xs, Ps, innov, nis, accepted, reason = forward
+        Fs, y_pre, H = problem.linearize(state, point)
+        x0 = problem.prior_offset(point)
+        kf, Xs, Ps, innov, nis, accepted, reason = _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch,
+                                                            postfit_reject, options, layout)
         xs, Pss, _, _ = kf.rts_smoother(Xs, Ps, Fs, Qs)
         dx0 = xs[0, :, 0]
         ratio = float(np.max(np.abs(dx0) / np.sqrt(np.diag(Pss[0]))))
@@ -484,14 +516,10 @@ def iterate(prior: "InitialPoint", nominal_at, linearize, rows_at, P0, Qs, sigma
             break
         if iteration == options.max_iterations:
             break        # unconverged: the result is this nominal ⊕ this correction (applied once)
-        # damped Gauss–Newton: the largest step α·dx0 (α = 1, ½, ¼ …) that does not increase
-        # the MAP cost on the same rows; the nominal is re-integrated there and re-linearized
-        full = np.zeros(layout.full_n)
-        full[layout.full_index] = dx0
         for alpha in LINE_SEARCH_STEPS:
-            trial = point.moved(alpha * full, layout)
-            trial_nominal = nominal_at(trial, nominal)
-            trial_cost = map_cost(prior_offset(trial), P0_diag, rows_at(trial_nominal, trial)[0],
+            trial = problem.moved(point, alpha * dx0)
+            trial_state = problem.nominal_at(trial, state)
+            trial_cost = map_cost(problem.prior_offset(trial), P0_diag, problem.residuals(trial_state, trial),
                                   sigma, in_cost)
             if trial_cost <= cost:
                 break
@@ -500,11 +528,11 @@ def iterate(prior: "InitialPoint", nominal_at, linearize, rows_at, P0, Qs, sigma
             break        # no step lowers the cost: stop (not converged) rather than climb
         step["step"] = alpha
         step["cost_after_step"] = trial_cost
-        point, nominal = trial, trial_nominal
+        point, state = trial, trial_state
         postfit_reject = np.abs(postfit) > options.gate_sigma * sigma
         postfit_reject &= accepted | (reason == "post-fit")
-    return Solution(point, nominal, aux, Xs, Ps, xs, Pss, innov, nis, postfit, accepted, reason,
-                    iteration, converged, history)
+    return IterationResult(point, state, Xs, Ps, xs, Pss, innov, nis, postfit, accepted, reason,
+                           iteration, converged, history)
 
 
 LINE_SEARCH_STEPS = (1.0, 0.5, 0.25, 0.125, 0.0625, 0.03125)
@@ -738,14 +766,6 @@ def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, term
                     range_bias_m=bias_out, range_bias_sigma_m=sd[layout.bias_offset:layout.bias_offset + nb],
                     residuals=residuals, iterations=iterations, converged=converged,
                     history=history, options_json=json.dumps(options.model_dump(mode="json")))
-
-
-def misalignment_estimate(R_m50_P_est: Rotation, P_m50: np.ndarray, C_pm_nominal: np.ndarray):
-    """ε0 and its 1σ in nominal-platform axes (C_M50_P' = exp([ε×])·C_M50_P) from the
-    estimated platform C_M50_P' and the covariance (M50 axes) of its correction."""
-    eps_m50 = (R_m50_P_est * Rotation.from_matrix(C_pm_nominal)).as_rotvec()
-    return (C_pm_nominal @ eps_m50,
-            np.sqrt(np.abs(np.diag(C_pm_nominal @ P_m50 @ C_pm_nominal.T))))
 
 
 # ------------------------------------------------------------------------- files

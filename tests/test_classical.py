@@ -83,7 +83,8 @@ def test_transition_matches_finite_differences_of_mechanize(sts1):
         return n.r[epochs], n.v[epochs], Rotation.from_quat(n.q[epochs], scalar_first=True)
 
     nom = mechanize(inputs, r0, v0, C_mp_actual, x_est, frames)
-    Phi_nn, Phi_ne, D = transition(nom, C_mp_actual.as_matrix(), epochs, frames)
+    Phi_nn, Phi_ne = transition(nom, C_mp_actual.as_matrix(), epochs, frames)
+    D = drift_sensitivity(nom, C_mp_actual.as_matrix())
     cum_nn, cum_ne = np.empty_like(Phi_nn), np.empty_like(Phi_ne)
     cum_nn[0], cum_ne[0] = Phi_nn[0], Phi_ne[0]
     for e in range(1, len(epochs)):
@@ -94,7 +95,6 @@ def test_transition_matches_finite_differences_of_mechanize(sts1):
     # attitude is not a state)
     Phi[:, 6:9, N_NAV + 0:N_NAV + 3] = D[epochs][:, :, 0:3]
     Phi[:, 6:9, N_NAV + 9:N_NAV + 15] = D[epochs][:, :, 3:9]
-    assert np.allclose(drift_sensitivity(nom, C_mp_actual.as_matrix())[epochs], D[epochs])
     steps = [10.0] * 3 + [1e-2] * 3 + [1e-5] * 3 + [1e-7] * 3 + [1e-4] * 3 + [1e-4] * 3 + [1e-8] * 3 + [1e-9] * 3
     names = ([f"r{i}" for i in "xyz"] + [f"v{i}" for i in "xyz"] + [f"ε{i}" for i in "xyz"]
              + [f"{n}{i}" for n in ("d0", "b", "k", "k1", "k2") for i in "xyz"])
