@@ -61,8 +61,8 @@ def test_labelled_velocity_integrates_back_to_the_truth(sts1):
     rr = np.linalg.norm(raw.r - truth.r_m50, axis=1)
     print(f"\nclassical mechanization, terms removed: max |Δr| {dr.max():.2e} m, |Δv| {dv.max():.2e} m/s, "
           f"platform attitude {dth.max():.2e} rad; at face value {rr.max() / 1e3:.0f} km")
-    # measured < 5e-4 m, 6e-6 m/s, 8.5e-15 rad (the trapezoid accumulator at 120 Hz)
-    assert dr.max() <= 1e-3 and dv.max() <= 1.2e-5 and dth.max() <= 2e-14
+    # measured 3.4e-4 m, 6.4e-6 m/s, 8.5e-15 rad (the trapezoid accumulator at 120 Hz)
+    assert dr.max() <= 7e-4 and dv.max() <= 1.2e-5 and dth.max() <= 2e-14
     assert rr.max() > 100e3         # measured 243 km
 
 
