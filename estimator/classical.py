@@ -56,6 +56,7 @@ from scipy.spatial.transform import Rotation
 from estimator.errors import InputError
 from estimator.estimate import Estimate, StateHistory
 from estimator.gravity import gravitation_m50_scalar, gravity_gradient_m50_scalar
+from estimator.iteration import Problem, iterate
 from estimator.records import StrapdownData
 from estimator.strapdown import N_NAV, N_TERMS, Nominal
 
@@ -368,13 +369,13 @@ def estimate(strapdown: StrapdownData, tracking, initial, frames, options) -> Es
         full[layout.full_index] = dx
         return point.moved(full, layout)
 
-    problem = flt.Problem(start=prior, nominal_at=nominal_at, linearize=linearize,
+    problem = Problem(start=prior, nominal_at=nominal_at, linearize=linearize,
                           residuals=lambda nominal, point: residuals(nominal, point)[0],
                           prior_offset=prior_offset, moved=moved)
-    sol = flt.iterate(problem, flt.prior_covariance(options, layout),
-                      flt._process_noise(inputs.t[epoch_index], layout, options), setup.sigma,
-                      setup.row_epoch, options, layout)
-    return _result(options, layout, inputs, strapdown, epoch_index, sol, unit, sol.residuals(setup))
+    sol = iterate(problem, flt.prior_covariance(options, layout),
+                  flt._process_noise(inputs.t[epoch_index], layout, options), setup.sigma,
+                  setup.row_epoch, options, [layout.position(i) for i in range(3)])
+    return _result(options, layout, inputs, strapdown, epoch_index, sol, unit, setup.residuals(sol))
 
 
 def _result(options, layout, inputs, strapdown, epoch_index, sol, unit, residuals):

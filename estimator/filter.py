@@ -17,12 +17,10 @@ Classical Inertial Formulation"):
   strapdown body rates, velocity from C_M50_b·f_b; the initial attitude is the nominal
   REFSMMAT times the resolver attitude at t0, so its error is the platform misalignment
   ε0, which δθ solves from tracking;
-* ``classical`` and ``classical_no_misalignment`` — their own code path,
-  :mod:`estimator.classical` (the platform's labelled Δv drive the translation, the
-  attitude is the gimbal attitude corrected by ε); they share with the hybrid only the
-  generic machinery here: :func:`measurement_setup`, :func:`build_layout`,
-  :func:`prior_covariance`, :func:`iterate` (forward filter, RTS smoother, damped
-  Gauss–Newton), the radar rows and the process noise of the platform's instruments.
+* ``classical``, ``classical_no_misalignment`` — their own code path,
+  :mod:`estimator.classical`; shared with the hybrid: :func:`measurement_setup`,
+  :func:`build_layout`, :func:`prior_covariance`, the radar rows, the instruments' noise
+  and :func:`estimator.iteration.iterate`.
 
 Noise model (what the scenario states, nothing inflated): accelerometer noise as a
 velocity random walk; the 1-count velocity quantization as a white, non-accumulating
@@ -32,8 +30,9 @@ adds to the range-rate noise; the resolver errors as a white attitude error on t
 preprocessor's noise gain; optional angle random walk. The white terms are added to the
 reported covariance.
 
-Iteration: damped Gauss–Newton on the MAP cost (prior + measurement terms,
-:func:`map_cost`): each smoothed correction is applied with the largest step length that
+Iteration (:mod:`estimator.iteration`, generic; this module builds the hybrid's nominal,
+Φ, Q, H and R for it): damped Gauss–Newton on the MAP cost (prior + measurement terms,
+:func:`estimator.iteration.map_cost`): each smoothed correction is applied with the largest step length that
 does not increase the cost; an unconverged result is the last nominal plus its own
 correction (each correction carried once). ``history`` holds the cost per iteration.
 """
@@ -43,10 +42,9 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
-from typing import Callable, Literal
+from typing import Literal
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 from scipy.spatial.transform import Rotation
 
@@ -56,6 +54,7 @@ from estimator.estimate import Estimate, Residuals, StateHistory
 from estimator.frames import EarthFrames
 from estimator.gimbals import resolver_attitude_covariance
 from estimator.gravity import gravitation_m50
+from estimator.iteration import Problem, iterate
 from estimator.records import InitialState, StrapdownData, Tracking
 from estimator.strapdown import N_NAV, ErrorTerms, integrate, transition
 
@@ -234,7 +233,7 @@ class FormulationInputs:
     q0_prior: Rotation            # C_M50_b at t0, a priori
 
 
-def formulation_inputs(strapdown: StrapdownData, formulation: str = "hybrid") -> FormulationInputs:
+def formulation_inputs(strapdown: StrapdownData) -> FormulationInputs:
     """Hybrid: body data, q0 = C_M50_P(REFSMMAT)·C_P_b(t0) (the classical formulation's
     inputs: :func:`estimator.classical.classical_inputs`)."""
     if strapdown.q_platform_body is None or strapdown.C_platform_m50 is None:
@@ -288,7 +287,7 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
         from estimator import classical
         return classical.estimate(strapdown, tracking, initial, frames, options)
     t = np.asarray(strapdown.t, float)
-    inputs = formulation_inputs(strapdown, options.formulation)
+    inputs = formulation_inputs(strapdown)
     geometry = meas.StationGeometry.from_stations(tracking.stations)
 
     setup = measurement_setup(strapdown, tracking, options)
@@ -364,20 +363,19 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     start = InitialPoint(r_prior.copy(), v_prior.copy(), R_prior, np.zeros((U, 15)), np.zeros(layout.n_stations))
     problem = Problem(start=start, nominal_at=nominal_at, linearize=linearize, residuals=residuals_at,
                       prior_offset=prior_offset, moved=moved)
-    out = iterate(problem, P0, Qs, sigma, row_epoch, options, layout)
-    residuals = out.residuals(setup)
+    out = iterate(problem, P0, Qs, sigma, row_epoch, options, [layout.position(i) for i in range(3)])
+    residuals = setup.residuals(out)
     nominal, C_mps = out.state
     return _result(options, layout, nominal, inputs, epoch_index, out.Xs, out.Ps, out.xs, out.Pss,
                    out.point.terms, out.point.bias, list(C_mps), strapdown, residuals, out.iterations,
                    out.converged, out.history, dominant)
 
 
-# ------------------------------------------------------------------------- shared by the formulations
-
 @dataclass
 class MeasurementSetup:
-    """The tracking rows inside the data span (time-sorted) and the filter epochs: row r
-    is tied to its nearest sample j[r] (epoch row_epoch[r]), dt_row = t_row − t[j]."""
+    """The tracking rows inside the data span (time-sorted) and the filter epochs, shared by
+    every formulation: row r is tied to its nearest sample j[r] (epoch row_epoch[r]),
+    dt_row = t_row − t[j]."""
 
     t_rows: np.ndarray
     j: np.ndarray
@@ -389,11 +387,16 @@ class MeasurementSetup:
     sigma: np.ndarray
     dt_row: np.ndarray
 
+    def residuals(self, out) -> Residuals:
+        """The rows with the last iteration's innovations (an IterationResult ``out``)."""
+        return Residuals(t=self.t_rows, station=self.stations, kind=self.kinds, value=self.z, sigma=self.sigma,
+                         innovation=out.innovation, nis=out.nis, postfit=out.postfit, accepted=out.accepted,
+                         reason=out.reason)
+
 
 def measurement_setup(strapdown: StrapdownData, tracking: Tracking, options: EstimatorOptions) -> MeasurementSetup:
-    """Rows and epochs shared by every formulation: each row inside the data span tied to
-    its nearest sample (an epoch), the epoch grid at ``epoch_rate_hz``, the first and last
-    sample; the σ the filter uses (:func:`measurement_sigma`)."""
+    """Each row inside the data span tied to its nearest sample (an epoch); epochs on the
+    ``epoch_rate_hz`` grid, the first and last sample; the σ the filter uses."""
     t = np.asarray(strapdown.t, float)
     t_m = np.asarray(tracking.t, float)
     inside = (t_m >= t[0]) & (t_m <= t[-1])
@@ -438,107 +441,6 @@ def misalignment_estimate(R_m50_P_est: Rotation, P_m50: np.ndarray, C_pm_nominal
             np.sqrt(np.abs(np.diag(C_pm_nominal @ P_m50 @ C_pm_nominal.T))))
 
 
-# ------------------------------------------------------------------------- the generic iteration
-
-@dataclass
-class Problem:
-    """What a formulation hands the generic iteration (:func:`iterate`). ``point`` is the
-    formulation's own record of what the iteration moves (its initial state, error terms,
-    biases); ``state`` is whatever :attr:`nominal_at` returns (the integrated nominal and
-    what its linearization needs)."""
-
-    start: object
-    nominal_at: Callable          # (point, previous state or None) → state
-    linearize: Callable           # (state, point) → (Φ (E, n, n), pre-fit residuals y (R,), H (R, n))
-    residuals: Callable           # (state, point) → pre-fit residuals y (R,) (no Jacobians)
-    prior_offset: Callable        # point → prior mean − point, (n,) error-state coordinates
-    moved: Callable               # (point, δx (n,)) → the point corrected by δx
-
-
-@dataclass
-class IterationResult:
-    """The last iteration: its point and nominal state, filtered (Xs, Ps) and smoothed
-    (xs, Pss) error states per epoch, the residual rows, and the history."""
-
-    point: object
-    state: object
-    Xs: np.ndarray
-    Ps: np.ndarray
-    xs: np.ndarray
-    Pss: np.ndarray
-    innovation: np.ndarray
-    nis: np.ndarray
-    postfit: np.ndarray
-    accepted: np.ndarray
-    reason: np.ndarray
-    iterations: int
-    converged: bool
-    history: list[dict]
-
-    def residuals(self, setup: "MeasurementSetup") -> Residuals:
-        """The residual rows of the last iteration, with the rows of ``setup``."""
-        return Residuals(t=setup.t_rows, station=setup.stations, kind=setup.kinds, value=setup.z,
-                         sigma=setup.sigma, innovation=self.innovation, nis=self.nis, postfit=self.postfit,
-                         accepted=self.accepted, reason=self.reason)
-
-
-def iterate(problem: Problem, P0: np.ndarray, Qs: np.ndarray, sigma: np.ndarray, row_epoch: np.ndarray,
-            options: EstimatorOptions, layout: StateLayout) -> IterationResult:
-    """Iterated filter–smoother, any formulation: filterpy forward pass (scalar updates,
-    NIS gating) and RTS smoother on the linearization about the nominal; the smoothed
-    correction at t0 moves the point by a damped Gauss–Newton step (the largest of
-    :data:`LINE_SEARCH_STEPS` that does not raise :func:`map_cost` on the same rows); stop
-    when every correction is below ``convergence_sigma`` of its σ, after
-    ``max_iterations`` (the result is then the last nominal ⊕ its own correction: each
-    correction carried once), or when no step lowers the cost."""
-    history: list[dict] = []
-    postfit_reject = np.zeros(len(sigma), bool)
-    converged = False
-    P0_diag = np.diag(P0)
-    point = problem.start
-    state = problem.nominal_at(point, None)
-    for iteration in range(1, options.max_iterations + 1):
-        Fs, y_pre, H = problem.linearize(state, point)
-        x0 = problem.prior_offset(point)
-        kf, Xs, Ps, innov, nis, accepted, reason = _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch,
-                                                            postfit_reject, options, layout)
-        xs, Pss, _, _ = kf.rts_smoother(Xs, Ps, Fs, Qs)
-        dx0 = xs[0, :, 0]
-        ratio = float(np.max(np.abs(dx0) / np.sqrt(np.diag(Pss[0]))))
-        postfit = y_pre - np.einsum("ri,ri->r", H, xs[row_epoch, :, 0])
-        in_cost = ~postfit_reject          # every row this iteration offers (gated ones too)
-        cost = map_cost(x0, P0_diag, y_pre, sigma, in_cost)
-        step = {"iteration": iteration, "cost": cost, "max_correction_sigma": ratio,
-                "rows_in_cost": int(in_cost.sum())}
-        history.append(step)
-        if ratio < options.convergence_sigma:
-            converged = True
-            break
-        if iteration == options.max_iterations:
-            break        # unconverged: the result is this nominal ⊕ this correction (applied once)
-        for alpha in LINE_SEARCH_STEPS:
-            trial = problem.moved(point, alpha * dx0)
-            trial_state = problem.nominal_at(trial, state)
-            trial_cost = map_cost(problem.prior_offset(trial), P0_diag, problem.residuals(trial_state, trial),
-                                  sigma, in_cost)
-            if trial_cost <= cost:
-                break
-        else:
-            step["step"] = 0.0
-            break        # no step lowers the cost: stop (not converged) rather than climb
-        step["step"] = alpha
-        step["cost_after_step"] = trial_cost
-        point, state = trial, trial_state
-        postfit_reject = np.abs(postfit) > options.gate_sigma * sigma
-        postfit_reject &= accepted | (reason == "post-fit")
-    return IterationResult(point, state, Xs, Ps, xs, Pss, innov, nis, postfit, accepted, reason,
-                           iteration, converged, history)
-
-
-LINE_SEARCH_STEPS = (1.0, 0.5, 0.25, 0.125, 0.0625, 0.03125)
-"""Step lengths tried, in order, for the damped Gauss–Newton update."""
-
-
 @dataclass(frozen=True)
 class InitialPoint:
     """Where the nominal starts: r0, v0, C_M50_X(t0), the error terms (U, 15) and the
@@ -556,16 +458,6 @@ class InitialPoint:
         return InitialPoint(self.r0 + full[0:3], self.v0 + full[3:6], Rotation.from_rotvec(full[6:9]) * self.R0,
                             self.terms + full[N_NAV:layout.bias_offset].reshape(U, 15),
                             self.bias + full[layout.bias_offset:])
-
-
-def map_cost(prior_offset: np.ndarray, prior_variance: np.ndarray, residuals: np.ndarray,
-             sigma: np.ndarray, rows: np.ndarray) -> float:
-    """MAP cost of a nominal (no process noise along it): Σ (x̂⁻ − x)²/σ₀² over the active
-    states (P0 is diagonal) + Σ (z − h(x))²/σ² over ``rows`` — what each damped
-    Gauss–Newton step must not increase (Bell 1994, the iterated Kalman smoother as
-    Gauss–Newton; the step length by backtracking, Nocedal & Wright §3.1)."""
-    return float(np.sum(prior_offset ** 2 / prior_variance)
-                 + np.sum((residuals[rows] / sigma[rows]) ** 2))
 
 
 def attitude_noise_body(strapdown: StrapdownData, index: np.ndarray, options: EstimatorOptions) -> np.ndarray:
@@ -647,71 +539,6 @@ def _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, fram
     rows = np.flatnonzero(is_range)
     H[rows, layout.bias_offset + stations[rows]] = 1.0
     return y, np.ascontiguousarray(H[:, layout.full_index])
-
-
-def _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options, layout):
-    """filterpy forward pass, one scalar update per measurement row, NIS gating."""
-    n = len(x0)
-    kf = KalmanFilter(dim_x=n, dim_z=1)
-    kf.inv = _inv_1x1          # scalar updates: S is 1×1 (np.linalg.inv costs ~10 µs a call)
-    kf.x = x0.reshape(n, 1).copy()
-    kf.P = P0.copy()
-    E = len(Fs)
-    Xs = np.zeros((E, n, 1))
-    Ps = np.zeros((E, n, n))
-    R = len(y_pre)
-    innov = np.full(R, np.nan)
-    nis = np.full(R, np.nan)
-    accepted = np.zeros(R, bool)
-    reason = np.full(R, "", dtype=object)
-    pos = [layout.position(i) for i in range(3)]
-    armed = False
-    gate2 = options.gate_sigma ** 2
-    arm2 = options.gate_arm_position_sigma_m ** 2
-    starts = np.searchsorted(row_epoch, np.arange(E + 1)).tolist()
-    # per-row Python scalars and views, made once; F, Q and R are handed to filterpy as
-    # its attributes (predict/update use them when not passed: the same arrays, less checking)
-    R2 = (sigma ** 2).reshape(R, 1, 1)
-    r2 = (sigma ** 2).tolist()
-    ys = y_pre.tolist()
-    skip = postfit_reject.tolist()
-    Hr = [H[r:r + 1] for r in range(R)]
-    dot = np.dot
-    for e in range(E):
-        if e > 0:
-            kf.F = Fs[e]
-            kf.Q = Qs[e]
-            kf.predict()
-        for r in range(starts[e], starts[e + 1]):
-            h = Hr[r]
-            P = kf.P
-            s = dot(h, dot(P, h.T)).item() + r2[r]
-            nu = ys[r] - dot(h, kf.x).item()
-            innov[r] = nu
-            q = nu * nu / s
-            nis[r] = q
-            if not armed:
-                armed = max(P[p, p] for p in pos) < arm2
-            if skip[r]:
-                reason[r] = "post-fit"
-                continue
-            if armed and q > gate2:
-                reason[r] = "gate"
-                continue
-            kf.R = R2[r]
-            kf.update(ys[r], H=h)
-            P = kf.P + kf.P.T           # symmetrize: 0.5·(P + Pᵀ), one temporary
-            P *= 0.5
-            kf.P = P
-            accepted[r] = True
-        Xs[e] = kf.x
-        Ps[e] = kf.P
-    return kf, Xs, Ps, innov, nis, accepted, reason.astype(str)
-
-
-def _inv_1x1(S: np.ndarray) -> np.ndarray:
-    """Inverse of a 1×1 innovation covariance (``KalmanFilter.inv`` for scalar updates)."""
-    return 1.0 / S
 
 
 def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, terms, bias, C_unit,
