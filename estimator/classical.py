@@ -327,7 +327,7 @@ def attitude_history(nominal: ClassicalNominal, inputs: ClassicalInputs, D: np.n
 
 
 def estimate(strapdown: StrapdownData, tracking, initial, frames, options) -> Estimate:
-    """The classical BET (module docstring) on the generic machinery of
+    """The classical BET (module docstring; :func:`estimator.bet.estimate` dispatches) on the generic machinery of
     :mod:`estimator.filter`: the same epochs, rows, gating, forward filter (filterpy),
     RTS smoother and iteration; its own inputs, nominal, Φ and attitude."""
     from estimator import filter as flt

@@ -248,7 +248,7 @@ def formulation_inputs(strapdown: StrapdownData) -> FormulationInputs:
                              R_m50_P * R_P_b0)
 
 
-def _check_inputs(strapdown: StrapdownData, tracking: Tracking, initial: InitialState):
+def check_inputs(strapdown: StrapdownData, tracking: Tracking, initial: InitialState):
     from estimator.records import check_time_series
     check_time_series("strapdown", strapdown, ("w_body", "f_body"))
     if strapdown.q_platform_body is not None:
@@ -280,12 +280,13 @@ def _check_inputs(strapdown: StrapdownData, tracking: Tracking, initial: Initial
 
 def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState,
              frames: EarthFrames, options: EstimatorOptions | None = None) -> Estimate:
-    """The BET of one formulation from equivalent strapdown data and tracking (module docstring)."""
+    """The hybrid BET from equivalent strapdown data and tracking (module docstring; any
+    formulation: :func:`estimator.bet.estimate`)."""
     options = (options or EstimatorOptions()).resolve()
-    _check_inputs(strapdown, tracking, initial)
+    check_inputs(strapdown, tracking, initial)
     if options.formulation != "hybrid":
-        from estimator import classical
-        return classical.estimate(strapdown, tracking, initial, frames, options)
+        raise InputError(f"estimate.formulation: {options.formulation} is estimator.classical's "
+                         f"(estimator.bet.estimate dispatches)")
     t = np.asarray(strapdown.t, float)
     inputs = formulation_inputs(strapdown)
     geometry = meas.StationGeometry.from_stations(tracking.stations)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from estimator.errors import InputError
 from estimator.estimate import Estimate
-from estimator.filter import estimate as run_estimator
+from estimator.bet import estimate as run_estimator
 from estimator.frames import EarthFrames
 from estimator.preprocess import Preprocessed, preprocess, write_report
 from estimator.records import InitialState

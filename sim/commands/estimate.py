@@ -13,7 +13,8 @@ def handle(args) -> int:
     import time
 
     import h5py
-    from estimator.filter import estimate, options_from, read_inputs
+    from estimator.bet import estimate
+    from estimator.filter import options_from, read_inputs
     from estimator.h5store import atomic_h5, open_h5
     source = args.file
     output = args.output or source.with_name(source.stem + ".bet.h5")
