@@ -36,7 +36,7 @@ Error state, full layout (the one :func:`estimator.filter.build_layout` indexes)
 so the misalignment at t is δε(t) = δe + D(t)·δτ: ε0 and the drift are states because they
 map the Δv; the attitude itself is not a state. ``classical_no_misalignment`` drops δe only
 (the drift terms stay). Radar rows depend on r, v and the range biases only
-(:func:`estimator.filter._linearize_rows`).
+(:func:`estimator.filter.linearize_rows`).
 
 Attitude output: C_M50_b = exp([δε×])·C_M50_P'(t)·C_P_b(t), covariance M P Mᵀ + C W Cᵀ
 (M picks δe + D(t)·δτ; W the resolver error, body axes; without δe the prior of ε0 is
@@ -351,7 +351,7 @@ def estimate(strapdown: StrapdownData, tracking, initial, frames, options) -> Es
         return nominal
 
     def residuals(nominal, point):
-        return flt._linearize_rows(nominal, setup.j, setup.dt_row, setup.kinds, setup.stations, setup.z,
+        return flt.linearize_rows(nominal, setup.j, setup.dt_row, setup.kinds, setup.stations, setup.z,
                                    point.bias, geometry, frames, layout)
 
     def linearize(nominal, point):

@@ -253,6 +253,14 @@ def check_inputs(strapdown: StrapdownData, tracking: Tracking, initial: InitialS
     check_time_series("strapdown", strapdown, ("w_body", "f_body"))
     if strapdown.q_platform_body is not None:
         check_time_series("strapdown", strapdown, ("q_platform_body",))
+    check_tracking(tracking)
+    if abs(initial.t - strapdown.t[0]) > 1e-6:
+        raise InputError(f"initial_state: t = {initial.t:.6f} s is not the first strapdown time "
+                         f"{strapdown.t[0]:.6f} s")
+
+
+def check_tracking(tracking: Tracking) -> None:
+    """Tracking rows the estimator can use: some, finite, σ > 0, every station listed."""
     if tracking is None or len(tracking.t) == 0:
         raise InputError("tracking: no measurements (the estimator needs /tracking)")
     for name in ("t", "value", "sigma"):
@@ -271,9 +279,6 @@ def check_inputs(strapdown: StrapdownData, tracking: Tracking, initial: InitialS
         i = int(np.flatnonzero(bad)[0])
         raise InputError(f"tracking: station {st[i]} at row {i} is not in /tracking/stations "
                          f"({n_st} stations)")
-    if abs(initial.t - strapdown.t[0]) > 1e-6:
-        raise InputError(f"initial_state: t = {initial.t:.6f} s is not the first strapdown time "
-                         f"{strapdown.t[0]:.6f} s")
 
 
 # ------------------------------------------------------------------------- the estimator
@@ -344,7 +349,7 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
         nom, C_mps = state
         Phi_nn, Phi_ne = transition(nom, C_mps, epoch_index, frames, max_step_s=options.transition_step_s,
                                     gravity_degree=options.gravity_degree, unit_index=unit_index)
-        y, H = _linearize_rows(nom, j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout)
+        y, H = linearize_rows(nom, j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout)
         return _full_transitions(Phi_nn, Phi_ne, layout), y, H
 
     def prior_offset(point: InitialPoint) -> np.ndarray:
@@ -354,7 +359,7 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
         return full0[layout.full_index]
 
     def residuals_at(state, point: InitialPoint) -> np.ndarray:
-        return _linearize_rows(state[0], j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout)[0]
+        return linearize_rows(state[0], j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout)[0]
 
     def moved(point: InitialPoint, dx: np.ndarray) -> InitialPoint:
         full = np.zeros(layout.full_n)
@@ -518,7 +523,7 @@ def _process_noise(t_epoch: np.ndarray, layout: StateLayout, options: EstimatorO
     return Q
 
 
-def _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames, layout):
+def linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames, layout):
     """Pre-fit residuals y = z − h(nominal) − b̂ and H rows (R, n) on the active states.
 
     The nominal is carried from its sample to the exact measurement time by a 2nd-order
@@ -602,7 +607,8 @@ def read_inputs(path, tracking_path=None):
     """Everything :func:`estimate` needs from result or flight files.
 
     ``path`` holds ``/strapdown`` (or ``/imu/N``, then preprocessed with the default
-    options), ``/initial_state`` and the root attribute ``epoch_utc`` (``dut1_s``
+    options), optionally ``/initial_state`` (None when absent: see
+    :mod:`estimator.initial_state`) and the root attribute ``epoch_utc`` (``dut1_s``
     optional); ``/tracking`` comes from ``tracking_path`` if given, else from ``path``.
     Returns (strapdown, tracking, initial, frames)."""
     from estimator.h5store import open_h5
@@ -619,7 +625,7 @@ def read_inputs(path, tracking_path=None):
             strapdown = preprocess([PlatformData.from_h5(f, u) for u in PlatformData.units_in(f)]).strapdown
         else:
             raise InputError(f"{path}: no /strapdown and no /imu/N groups")
-        initial = InitialState.from_h5(f)
+        initial = InitialState.from_h5(f) if "initial_state" in f else None
         if tracking_path is None:
             tracking = Tracking.from_h5(f)
     if tracking_path is not None:

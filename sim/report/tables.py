@@ -26,7 +26,9 @@ RUN_ROWS = (
 
 def run_tables(summary: dict) -> str:
     sd = summary.get("strapdown") or {}
-    html = ['<h2>Key numbers</h2>',
+    html = ['<h2>Key numbers</h2>']
+    if sd or "formulation" not in summary:           # bet estimate without /truth: no strapdown score
+        html += [
             '<table class="keys" id="strapdown-table"><caption>Derived strapdown data against truth '
             '(3-axis magnitude of the error vector, over the entry)</caption>',
             '<tr><th>quantity</th><th>unit</th><th>rms</th><th>max</th></tr>',
@@ -37,8 +39,9 @@ def run_tables(summary: dict) -> str:
             f'<tr><td>samples (in gaps)</td><td>1</td>{cell("strapdown.samples", sd.get("samples"))}'
             f'{cell("strapdown.samples_in_gap", sd.get("samples_in_gap"))}</tr>',
             '</table>']
-    if "bet" in summary:
+    if "formulation" in summary:
         conv = summary.get("converged")
+    if "bet" in summary:
         html += [f'<table class="keys" id="estimate-table"><caption>Estimate, formulation '
                  f'<b>{esc(summary.get("formulation"))}</b>, against truth (3-axis; tracked arc = first to '
                  f'last accepted radar sample)</caption>',
@@ -52,6 +55,12 @@ def run_tables(summary: dict) -> str:
                 cells += cell(f"{name}.{tracked}", block.get(tracked)) if tracked else '<td class="na">–</td>'
             html.append(f"<tr><td>{esc(label)}</td><td>{esc(unit)}</td>{cells}</tr>")
         html.append("</table>")
+    if "formulation" in summary:
+        if "bet" not in summary:
+            html.append(f'<p class="note">Estimate, formulation <b>{esc(summary.get("formulation"))}</b>: '
+                        'no /truth in the file, so no error against truth (flight data); the figures show '
+                        'the formal σ and the residuals.</p>')
+        init = summary.get("initial_state") or {}
         res = summary.get("residuals") or {}
         rejected = ", ".join(f"{k} {v}" for k, v in (res.get("rejected") or {}).items()) or "none"
         html += ['<table class="keys" id="run-table"><caption>Iterations and tracking</caption>',
@@ -61,6 +70,7 @@ def run_tables(summary: dict) -> str:
                  f'{fmt(res.get("accepted"))} / {fmt(res.get("offered"))}</td></tr>',
                  f'<tr><td>rejected</td><td>{esc(rejected)}</td></tr>',
                  f'<tr><td>unit selection</td><td>{esc(summary.get("selection"))}</td></tr>',
+                 f'<tr><td>initial state</td><td>{esc(init.get("source", "–"))}</td></tr>',
                  '</table>']
         terms = summary.get("terms") or {}
         if terms:
