@@ -233,9 +233,12 @@ class FormulationInputs:
     q0_prior: Rotation            # C_M50_b at t0, a priori
 
 
-def formulation_inputs(strapdown: StrapdownData) -> FormulationInputs:
+def formulation_inputs(strapdown: StrapdownData, formulation: str = "hybrid") -> FormulationInputs:
     """Hybrid: body data, q0 = C_M50_P(REFSMMAT)·C_P_b(t0) (the classical formulation's
     inputs: :func:`estimator.classical.classical_inputs`)."""
+    if formulation != "hybrid":
+        raise InputError(f"formulation_inputs: {formulation!r} — the classical inputs are "
+                         f"estimator.classical.classical_inputs")
     if strapdown.q_platform_body is None or strapdown.C_platform_m50 is None:
         raise InputError("strapdown: q_platform_body and C_platform_m50 are required "
                          "(re-run the preprocessor: bet preprocess writes them)")
