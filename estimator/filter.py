@@ -144,10 +144,12 @@ class EstimatorOptions(BaseModel):
 SENSOR_DEFAULTS = {
     "prior_attitude_arcsec": 36.0, "prior_gyro_bias_deg_h": 0.022, "prior_accel_bias_ug": 10.0,
     "prior_accel_scale_ppm": 100.0, "prior_gyro_g_sensitive_deg_h_g": 0.025,
-    "prior_gyro_g2_sensitive_deg_h_g2": 0.025, "prior_range_bias_m": 10.0, "accel_noise_ug": 5.0,
+    "prior_gyro_g2_sensitive_deg_h_g2": 0.025, "prior_range_bias_m": 5.0, "accel_noise_ug": 5.0,
     "gyro_random_drift_deg_rt_h": 0.0, "velocity_quantum_mps": 0.01, "downlist_interval_s": 1.0,
-    "resolver_sigma_arcsec": 13.3, "navbase_pitch_deg": 10.6}
-"""Table 1 (calibrated) values of the sensor fields, for flight data with no better knowledge."""
+    "resolver_sigma_arcsec": math.hypot(20.0 / math.sqrt(12.0), 12.0), "navbase_pitch_deg": 10.6}
+"""Table 1 (calibrated) values of the sensor fields, for flight data with no better knowledge
+(resolvers: 20″ quantization and 12″ noise per gimbal; range bias: the tracking section's
+default σ)."""
 
 
 def options_from(fields: dict) -> EstimatorOptions:
@@ -412,6 +414,11 @@ def measurement_setup(strapdown: StrapdownData, tracking: Tracking, options: Est
     if not inside.any():
         raise InputError(f"tracking: no measurement inside the strapdown span "
                          f"[{t[0]:.3f}, {t[-1]:.3f}] s (tracking t = {t_m.min():.3f}…{t_m.max():.3f} s)")
+    if not inside.all():                 # reported, not silently dropped
+        import warnings
+        out = np.flatnonzero(~inside)
+        warnings.warn(f"tracking: {len(out)} row(s) outside the strapdown span [{t[0]:.3f}, {t[-1]:.3f}] s "
+                      f"are not used (first: row {out[0]}, t = {t_m[out[0]]:.3f} s)", stacklevel=3)
     rows = np.flatnonzero(inside)
     rows = rows[np.argsort(t_m[rows], kind="stable")]
     j = np.clip(np.searchsorted(t, t_m[rows]), 1, len(t) - 1)
@@ -621,7 +628,11 @@ def read_inputs(path, tracking_path=None):
     with open_h5(path) as f:
         if "epoch_utc" not in f.attrs:
             raise InputError(f"{path}: missing root attribute epoch_utc (the time origin)")
-        frames = EarthFrames(str(f.attrs["epoch_utc"]), float(f.attrs.get("dut1_s", 0.0)))
+        from estimator.h5store import read_attr_vector
+        dut1 = float(read_attr_vector(f, "dut1_s", 1)[0])          # numeric and finite, or one line
+        if abs(dut1) > 1.0:
+            raise InputError(f"{path}: root attribute dut1_s = {dut1:g} s, beyond the ±1 s of UT1 − UTC")
+        frames = EarthFrames(str(f.attrs["epoch_utc"]), dut1)
         if "strapdown" in f:
             strapdown = StrapdownData.from_h5(f)
         elif PlatformData.units_in(f):

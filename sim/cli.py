@@ -24,7 +24,8 @@ def _version() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="bet", description=__doc__.splitlines()[0])
+    from sim.error_line import OneLineParser
+    parser = OneLineParser(prog="bet", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     for command in COMMANDS:
@@ -37,6 +38,8 @@ def _terminate(signum, frame):
     place) and raise KeyboardInterrupt — at once, or, while an HDF5 file is being written,
     when that write ends (raised inside h5py's code it could surface as another error)."""
     from estimator import h5store
+    if h5store.interrupted:            # a second signal while the first one is handled
+        return
     h5store.interrupted = True
     if h5store.writing:
         return
@@ -69,6 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     source = (getattr(args, "sensors", None) or getattr(args, "file", None) or getattr(args, "results", None)
               or getattr(args, "manifest", None))
     h5store.interrupted = False
+    interrupted = False
     try:
         lines: list[str] = []
         with warnings.catch_warnings():
@@ -80,22 +84,23 @@ def main(argv: list[str] | None = None) -> int:
             print(line, file=sys.stderr)
         return code
     except InputError as exc:
-        message = str(exc)
-        source = getattr(args, "scenario", None)
-        named = [str(getattr(args, a)) for a in ("scenario", "truth", "sensors", "file", "tracking",
-                                                  "initial_state", "manifest", "results", "output", "outdir")
-                 if getattr(args, a, None)]
-        if source is not None and not any(message.startswith(n) for n in named):
-            message = f"{source}: {message}"
-        print(f"bet: error: {' '.join(message.split())}", file=sys.stderr)
+        from sim.error_line import input_error_line
+        print(input_error_line(str(exc), args), file=sys.stderr)
+        return 2
+    except OSError as exc:                            # disk full, file size limit, …
+        from sim.error_line import os_error_line
+        print(os_error_line(exc, args), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        interrupted = True
         print("bet: interrupted", file=sys.stderr)
         return 130
     finally:
         h5store.interrupted = False
         for sig, handler in previous.items():
-            signal.signal(sig, handler)
+            # after an interrupt of the command itself, a second Ctrl-C / SIGTERM during
+            # the shutdown (dask's cluster, atexit) is ignored: the exit status stays 130
+            signal.signal(sig, signal.SIG_IGN if interrupted and argv is None else handler)
 
 
 if __name__ == "__main__":

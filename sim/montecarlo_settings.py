@@ -22,4 +22,7 @@ class MonteCarloSettings(StrictModel):
     entry_heading_deg: float = Field(0.05, ge=0.0)
     entry_latitude_deg: float = Field(0.02, ge=0.0)
     entry_longitude_deg: float = Field(0.02, ge=0.0)
-    atmosphere_delta_t_k: float = Field(5.0, ge=0.0, description="1σ of the temperature bias")
+    atmosphere_delta_t_k: float = Field(5.0, ge=0.0, description="1σ of truth.atmosphere.delta_t_k")
+    atmosphere_graded_delta_t_k: float = Field(5.0, ge=0.0, description="1σ of truth.atmosphere.graded_delta_t_k")
+    atmosphere_wind_mps: float = Field(10.0, ge=0.0, description="1σ per axis (north, east) of one offset "
+                                       "added to every row of truth.atmosphere.wind")

@@ -17,6 +17,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 
 from estimator.errors import InputError
 from estimator.frames import parse_epoch_utc
+from estimator.aero import AeroOptions
 from estimator.filter import EstimatorOptions
 from estimator.preprocess import PreprocessOptions
 from sim.montecarlo_settings import MonteCarloSettings
@@ -48,15 +49,18 @@ def check_output_samples(t_start_s: float, t_end_s: float, rate_hz: float, field
 class Scenario(StrictModel):
     """One scenario: the truth to fly, the sensors that observe it, how to process them."""
 
-    name: str
+    name: str = Field(min_length=1, max_length=100, pattern=r"^[^/\x00]+$",
+                      description="names the default output files: at most 100 characters, no '/'")
     description: str = ""
-    seed: int = Field(0, ge=0)
+    seed: int = Field(0, ge=0, lt=2**63, description="master seed (fits the HDF5 root attribute, int64)")
     epoch_utc: str = Field(description="time origin t = 0, ISO-8601 UTC")
     dut1_s: float = Field(0.0, ge=-1.0, le=1.0, description="UT1 − UTC")
     truth: TruthSettings
     sensors: SensorSettings = SensorSettings()
     preprocess: PreprocessOptions = PreprocessOptions()
     estimate: EstimatorOptions = EstimatorOptions()
+    aero: AeroOptions = Field(default_factory=AeroOptions,
+                              description="bet run's air-data and aerodynamics stage (estimator.aero)")
     montecarlo: MonteCarloSettings = MonteCarloSettings()
     sweep: SweepSettings | None = Field(None, description="the sweep bet sweep runs without --param")
     feed_back_corrections: bool = Field(
@@ -115,8 +119,9 @@ def parse_override(assignment: str) -> tuple[str, list[str], object]:
         raise InputError(f"--set {key}: expected dotted.key=value")
     try:
         value = yaml.safe_load(text) if text.strip() else None
-    except yaml.YAMLError:
-        raise InputError(f"--set {key}: the value {text!r} is not valid YAML") from None
+    except (yaml.YAMLError, ValueError):             # ValueError: an integer of > 4300 digits
+        shown = text if len(text) <= 60 else text[:40] + f"… ({len(text)} characters)"
+        raise InputError(f"--set {key}: the value {shown!r} is not valid YAML (or an integer of over 4300 digits)") from None
     return key, parts, value
 
 
@@ -225,6 +230,8 @@ def _read_mapping(path: Path) -> dict:
         mark = getattr(exc, "problem_mark", None)
         where = f" line {mark.line + 1}" if mark else ""
         raise InputError(f"{path}:{where}: not valid YAML") from None
+    except ValueError as exc:                        # an integer of more than 4300 digits
+        raise InputError(f"{path}: a value is out of range ({' '.join(str(exc).split()[:6])}…)") from None
     if not isinstance(data, dict):
         raise InputError(f"{path}: a scenario is a mapping of fields")
     return data
