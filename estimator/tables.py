@@ -6,8 +6,8 @@ a table row is refused, never bridged); ``bet export FILE.h5 -o DIR`` writes
 ``DIR/manifest.yaml`` and the CSVs it names, floats as ``repr`` (the shortest text that
 reads back to the same double), so the round trip is exact. Columns carry their unit in
 the name (``t_s``, ``vx_mps``, ``lat_deg``); unit-less quantities (quaternion components,
-``valid``, ``station``, ``kind``, ``name``) have fixed names. README.md, "Bring your own
-flight", lists every table.
+``valid``, ``station``, ``kind``, ``name``) have fixed names. docs/flight-data.md lists
+every table.
 
 Every error is one line ``FILE: row N: column: reason`` (N counts lines, the header is
 row 1) or ``MANIFEST: field: reason``.
