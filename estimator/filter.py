@@ -17,11 +17,10 @@ Classical Inertial Formulation"):
   strapdown body rates, velocity from C_M50_b·f_b; the initial attitude is the nominal
   REFSMMAT times the resolver attitude at t0, so its error is the platform misalignment
   ε0, which δθ solves from tracking;
-* ``classical`` — the platform's labelled M50 accelerations (C_M50_P·f_P) drive the
-  translation; the attitude is the gimbal attitude C_M50_P'·C_P_b(t); the misalignment ε
-  (and its drift) are states, δθ ≡ ε;
-* ``classical_no_misalignment`` — the same without ε: the attitude error follows ε0 and
-  the accelerations are mis-mapped by ε×f.
+* ``classical``, ``classical_no_misalignment`` — their own code path,
+  :mod:`estimator.classical`; shared with the hybrid: :func:`measurement_setup`,
+  :func:`build_layout`, :func:`prior_covariance`, the radar rows, the instruments' noise
+  and :func:`estimator.iteration.iterate`.
 
 Noise model (what the scenario states, nothing inflated): accelerometer noise as a
 velocity random walk; the 1-count velocity quantization as a white, non-accumulating
@@ -252,8 +251,7 @@ def build_layout(options: EstimatorOptions, n_stations: int, range_stations,
     sig = options.term_sigmas()
     for u, unit in enumerate(units):
         for b, name in enumerate(TERM_NAMES):
-            drift = name.startswith("gyro")
-            if sig[name] <= 0.0 or (drift and not attitude):
+            if sig[name] <= 0.0:
                 continue
             for axis in "xyz":
                 names.append(f"{name}_{axis}" if len(units) == 1 else f"{name}_imu{unit}_{axis}")
@@ -287,17 +285,19 @@ def axis_index(axis: str) -> int:
 
 @dataclass
 class FormulationInputs:
-    """What one formulation integrates: data in frame X, and how X maps to the body."""
+    """What the hybrid integrates: body rates and specific force, and its initial attitude."""
 
     w_x: np.ndarray
     f_x: np.ndarray
-    q0_prior: Rotation            # C_M50_X at t0, a priori
-    C_x_body: Rotation | None     # C_X_b per sample (classical: C_P_b), None for X = body
+    q0_prior: Rotation            # C_M50_b at t0, a priori
 
 
-def formulation_inputs(strapdown: StrapdownData, formulation: str) -> FormulationInputs:
-    """Hybrid: body data, q0 = C_M50_P(REFSMMAT)·C_P_b(t0). Classical: labelled platform
-    accelerations f_P = C_P_b·f_b with no rotation, q0 = C_M50_P (the platform itself)."""
+def formulation_inputs(strapdown: StrapdownData, formulation: str = "hybrid") -> FormulationInputs:
+    """Hybrid: body data, q0 = C_M50_P(REFSMMAT)·C_P_b(t0) (the classical formulation's
+    inputs: :func:`estimator.classical.classical_inputs`)."""
+    if formulation != "hybrid":
+        raise InputError(f"formulation_inputs: {formulation!r} — the classical inputs are "
+                         f"estimator.classical.classical_inputs")
     if strapdown.q_platform_body is None or strapdown.C_platform_m50 is None:
         raise InputError("strapdown: q_platform_body and C_platform_m50 are required "
                          "(re-run the preprocessor: bet preprocess writes them)")
@@ -305,15 +305,12 @@ def formulation_inputs(strapdown: StrapdownData, formulation: str) -> Formulatio
     if C_pm.shape != (3, 3) or not np.allclose(C_pm @ C_pm.T, np.eye(3), atol=1e-6):
         raise InputError("strapdown: C_platform_m50 is not a 3×3 rotation matrix")
     R_m50_P = Rotation.from_matrix(C_pm.T)
-    R_P_b = Rotation.from_quat(strapdown.q_platform_body, scalar_first=True)
-    if formulation == "hybrid":
-        return FormulationInputs(np.asarray(strapdown.w_body, float), np.asarray(strapdown.f_body, float),
-                                 R_m50_P * R_P_b[0], None)
-    f_p = R_P_b.apply(strapdown.f_body)
-    return FormulationInputs(np.zeros_like(f_p), f_p, R_m50_P, R_P_b)
+    R_P_b0 = Rotation.from_quat(strapdown.q_platform_body[0], scalar_first=True)
+    return FormulationInputs(np.asarray(strapdown.w_body, float), np.asarray(strapdown.f_body, float),
+                             R_m50_P * R_P_b0)
 
 
-def _check_inputs(strapdown: StrapdownData, tracking: Tracking, initial: InitialState):
+def check_inputs(strapdown: StrapdownData, tracking: Tracking, initial: InitialState):
     from estimator.records import check_time_series
     check_time_series("strapdown", strapdown, ("w_body", "f_body"))
     if strapdown.q_platform_body is not None:
@@ -350,47 +347,27 @@ def check_tracking(tracking: Tracking) -> None:
 
 def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState,
              frames: EarthFrames, options: EstimatorOptions | None = None) -> Estimate:
-    """The BET of one formulation from equivalent strapdown data and tracking (module docstring)."""
+    """The hybrid BET from equivalent strapdown data and tracking (module docstring; any
+    formulation: :func:`estimator.bet.estimate`)."""
     options = (options or EstimatorOptions()).resolve()
-    _check_inputs(strapdown, tracking, initial)
+    check_inputs(strapdown, tracking, initial)
+    if options.formulation != "hybrid":
+        raise InputError(f"estimate.formulation: {options.formulation} is estimator.classical's "
+                         f"(estimator.bet.estimate dispatches)")
     t = np.asarray(strapdown.t, float)
-    inputs = formulation_inputs(strapdown, options.formulation)
+    inputs = formulation_inputs(strapdown)
     geometry = meas.StationGeometry.from_stations(tracking.stations)
 
-    # measurement rows inside the data span, each tied to its nearest sample (an epoch)
-    t_m = np.asarray(tracking.t, float)
-    inside = (t_m >= t[0]) & (t_m <= t[-1])
-    if not inside.any():
-        raise InputError(f"tracking: no measurement inside the strapdown span "
-                         f"[{t[0]:.3f}, {t[-1]:.3f}] s (tracking t = {t_m.min():.3f}…{t_m.max():.3f} s)")
-    if not inside.all():                 # reported, not silently dropped
-        import warnings
-        out = np.flatnonzero(~inside)
-        warnings.warn(f"tracking: {len(out)} row(s) outside the strapdown span [{t[0]:.3f}, {t[-1]:.3f}] s "
-                      f"are not used (first: row {out[0]}, t = {t_m[out[0]]:.3f} s)", stacklevel=2)
-    rows = np.flatnonzero(inside)
-    rows = rows[np.argsort(t_m[rows], kind="stable")]
-    j = np.clip(np.searchsorted(t, t_m[rows]), 1, len(t) - 1)
-    j = np.where(np.abs(t[j - 1] - t_m[rows]) <= np.abs(t[j] - t_m[rows]), j - 1, j)
-    k0 = math.ceil(t[0] * options.epoch_rate_hz - 1e-9)
-    k1 = math.floor(t[-1] * options.epoch_rate_hz + 1e-9)
-    grid = np.arange(k0, k1 + 1) / options.epoch_rate_hz
-    g_idx = np.clip(np.searchsorted(t, grid), 0, len(t) - 1)
-    epoch_index = np.unique(np.concatenate([[0, len(t) - 1], g_idx, j]))
-    row_epoch = np.searchsorted(epoch_index, j)
-    kinds = np.asarray(tracking.kind, dtype=str)[rows]
-    stations = np.asarray(tracking.station, int)[rows]
-    z = np.asarray(tracking.value, float)[rows]
-    sigma = measurement_sigma(kinds, np.asarray(tracking.sigma, float)[rows], options)
-    dt_row = t_m[rows] - t[j]
+    setup = measurement_setup(strapdown, tracking, options)
+    epoch_index, j, row_epoch, dt_row = setup.epoch_index, setup.j, setup.row_epoch, setup.dt_row
+    kinds, stations, z, sigma = setup.kinds, setup.stations, setup.z, setup.sigma
 
-    # hybrid: one error-term block per IMU unit that fed the data (a unit switch changes
-    # the sensor errors, not the body rates); classical: one block (its labelled
-    # accelerations change platform at a switch — the formulation's own limitation)
+    # one error-term block per IMU unit that fed the data (a unit switch changes the
+    # sensor errors, not the body rates)
     feed = np.asarray(strapdown.unit, int)
     dominant = int(np.bincount(feed[feed > 0]).argmax()) if np.any(feed > 0) else 0
     feed = np.where(feed > 0, feed, dominant if dominant > 0 else 1)
-    if options.formulation == "hybrid" and len(np.unique(feed)) > 1:
+    if len(np.unique(feed)) > 1:
         units = tuple(int(u) for u in dict.fromkeys(feed.tolist()))     # in order of first use
         unit_index = np.zeros(len(feed), np.int64)
         for i, u in enumerate(units):
@@ -402,19 +379,12 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     layout = build_layout(options, len(tracking.stations.name), stations[kinds == "range"], units,
                           stations, kinds)
     modifiers = RowModel.of(options, tracking.stations, geometry)
-    term_sig = options.term_sigmas()
 
     # a-priori values (kept fixed across iterations: MAP Gauss–Newton)
     r_prior, v_prior, R_prior = initial.r_m50.copy(), initial.v_m50.copy(), inputs.q0_prior
     # platform orientation in M50 implied by the initial attitude (fixed relation to q0)
     R_x0_P = (inputs.q0_prior.inv() * Rotation.from_matrix(np.asarray(strapdown.C_platform_m50).T))
-    P0_full = np.concatenate([np.full(3, options.prior_position_m ** 2),
-                              np.full(3, options.prior_velocity_mps ** 2),
-                              np.full(3, (options.prior_attitude_arcsec * ARCSEC) ** 2),
-                              *[np.full(3, term_sig[name] ** 2) for _ in units for name in TERM_NAMES],
-                              options.range_bias_sigmas(layout.n_stations) ** 2,
-                              stpar.prior_sigmas(options, layout.n_stations).ravel() ** 2])
-    P0 = np.diag(P0_full[layout.full_index])
+    P0 = prior_covariance(options, layout)
 
     Qs = _process_noise(t[epoch_index], layout, options)      # the same every iteration
     R_P_b = Rotation.from_quat(strapdown.q_platform_body[first], scalar_first=True)
@@ -467,13 +437,88 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     problem = Problem(start=start, nominal_at=nominal_at, linearize=linearize, residuals=residuals_at,
                       prior_offset=prior_offset, moved=moved, consider=layout.consider)
     out = iterate(problem, P0, Qs, sigma, row_epoch, options, [layout.position(i) for i in range(3)])
-    residuals = Residuals(t=t_m[rows], station=stations, kind=kinds, value=z, sigma=sigma,
-                          innovation=out.innovation, nis=out.nis, postfit=out.postfit, accepted=out.accepted,
-                          reason=out.reason)
+    residuals = setup.residuals(out)
     nominal, C_mps = out.state
     return _result(options, layout, nominal, inputs, epoch_index, out.Xs, out.Ps, out.xs, out.Pss,
                    out.point.terms, out.point.bias, list(C_mps), strapdown, residuals, out.iterations,
                    out.converged, out.history, dominant)
+
+
+@dataclass
+class MeasurementSetup:
+    """The tracking rows inside the data span (time-sorted) and the filter epochs, shared by
+    every formulation: row r is tied to its nearest sample j[r] (epoch row_epoch[r]),
+    dt_row = t_row − t[j]."""
+
+    t_rows: np.ndarray
+    j: np.ndarray
+    epoch_index: np.ndarray
+    row_epoch: np.ndarray
+    kinds: np.ndarray
+    stations: np.ndarray
+    z: np.ndarray
+    sigma: np.ndarray
+    dt_row: np.ndarray
+
+    def residuals(self, out) -> Residuals:
+        """The rows with the last iteration's innovations (an IterationResult ``out``)."""
+        return Residuals(t=self.t_rows, station=self.stations, kind=self.kinds, value=self.z, sigma=self.sigma,
+                         innovation=out.innovation, nis=out.nis, postfit=out.postfit, accepted=out.accepted,
+                         reason=out.reason)
+
+
+def measurement_setup(strapdown: StrapdownData, tracking: Tracking, options: EstimatorOptions) -> MeasurementSetup:
+    """Each row inside the data span tied to its nearest sample (an epoch); epochs on the
+    ``epoch_rate_hz`` grid, the first and last sample; the σ the filter uses."""
+    t = np.asarray(strapdown.t, float)
+    t_m = np.asarray(tracking.t, float)
+    inside = (t_m >= t[0]) & (t_m <= t[-1])
+    if not inside.any():
+        raise InputError(f"tracking: no measurement inside the strapdown span "
+                         f"[{t[0]:.3f}, {t[-1]:.3f}] s (tracking t = {t_m.min():.3f}…{t_m.max():.3f} s)")
+    if not inside.all():                 # reported, not silently dropped
+        import warnings
+        out = np.flatnonzero(~inside)
+        warnings.warn(f"tracking: {len(out)} row(s) outside the strapdown span [{t[0]:.3f}, {t[-1]:.3f}] s "
+                      f"are not used (first: row {out[0]}, t = {t_m[out[0]]:.3f} s)", stacklevel=3)
+    rows = np.flatnonzero(inside)
+    rows = rows[np.argsort(t_m[rows], kind="stable")]
+    j = np.clip(np.searchsorted(t, t_m[rows]), 1, len(t) - 1)
+    j = np.where(np.abs(t[j - 1] - t_m[rows]) <= np.abs(t[j] - t_m[rows]), j - 1, j)
+    k0 = math.ceil(t[0] * options.epoch_rate_hz - 1e-9)
+    k1 = math.floor(t[-1] * options.epoch_rate_hz + 1e-9)
+    grid = np.arange(k0, k1 + 1) / options.epoch_rate_hz
+    g_idx = np.clip(np.searchsorted(t, grid), 0, len(t) - 1)
+    epoch_index = np.unique(np.concatenate([[0, len(t) - 1], g_idx, j]))
+    row_epoch = np.searchsorted(epoch_index, j)
+    kinds = np.asarray(tracking.kind, dtype=str)[rows]
+    stations = np.asarray(tracking.station, int)[rows]
+    z = np.asarray(tracking.value, float)[rows]
+    sigma = measurement_sigma(kinds, np.asarray(tracking.sigma, float)[rows], options)
+    dt_row = t_m[rows] - t[j]
+    return MeasurementSetup(t_m[rows], j, epoch_index, row_epoch, kinds, stations, z, sigma, dt_row)
+
+
+def prior_covariance(options: EstimatorOptions, layout: StateLayout) -> np.ndarray:
+    """Diagonal P0 on the active states: initial position, velocity, attitude (hybrid) or
+    misalignment ε0 (classical), each unit's error terms, the range biases and the station
+    parameters (stated σ)."""
+    term_sig = options.term_sigmas()
+    full = np.concatenate([np.full(3, options.prior_position_m ** 2),
+                           np.full(3, options.prior_velocity_mps ** 2),
+                           np.full(3, (options.prior_attitude_arcsec * ARCSEC) ** 2),
+                           *[np.full(3, term_sig[name] ** 2) for _ in layout.units for name in TERM_NAMES],
+                           options.range_bias_sigmas(layout.n_stations) ** 2,
+                           stpar.prior_sigmas(options, layout.n_stations).ravel() ** 2])
+    return np.diag(full[layout.full_index])
+
+
+def misalignment_estimate(R_m50_P_est: Rotation, P_m50: np.ndarray, C_pm_nominal: np.ndarray):
+    """ε0 and its 1σ in nominal-platform axes (C_M50_P' = exp([ε×])·C_M50_P) from the
+    estimated platform C_M50_P' and the covariance (M50 axes) of its correction."""
+    eps_m50 = (R_m50_P_est * Rotation.from_matrix(C_pm_nominal)).as_rotvec()
+    return (C_pm_nominal @ eps_m50,
+            np.sqrt(np.abs(np.diag(C_pm_nominal @ P_m50 @ C_pm_nominal.T))))
 
 
 @dataclass(frozen=True)
@@ -627,20 +672,14 @@ def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, term
     R_nom = Rotation.from_quat(nominal.q[epoch_index], scalar_first=True)
     sig_q = options.velocity_quantum_mps / math.sqrt(12.0)
     W_body = attitude_noise_body(strapdown, epoch_index, options)
-    C_x_b = inputs.C_x_body[epoch_index] if inputs.C_x_body is not None else None
 
     def history_of(X, P) -> StateHistory:
         full_x = np.zeros((E, full_n))
         full_x[:, idx] = X[:, :, 0]
         full_P = np.zeros((E, full_n, full_n))
         full_P[:, idx[:, None], idx[None, :]] = P
-        R_x = Rotation.from_rotvec(full_x[:, 6:9]) * R_nom
-        R_b = R_x if C_x_b is None else R_x * C_x_b
+        R_b = Rotation.from_rotvec(full_x[:, 6:9]) * R_nom
         Pn = full_P[:, :N_NAV, :N_NAV].copy()
-        if options.formulation == "classical_no_misalignment":
-            # the attitude is the gimbal attitude: its error is ε0 plus the drift, unestimated
-            grow = (options.prior_gyro_bias_deg_h * DEG_H * (t_e - t_e[0])) ** 2
-            Pn[:, 6:9, 6:9] = ((options.prior_attitude_arcsec * ARCSEC) ** 2 + grow)[:, None, None] * np.eye(3)
         Pn[:, 3:6, 3:6] += sig_q ** 2 * np.eye(3)
         C = R_b.as_matrix()
         Pn[:, 6:9, 6:9] += C @ W_body @ np.transpose(C, (0, 2, 1))
@@ -663,15 +702,8 @@ def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, term
             sl = slice(N_NAV + 15 * u + 3 * b, N_NAV + 15 * u + 3 * b + 3)
             out_terms[name] = (terms[u, 3 * b:3 * b + 3] + full_x0[sl], sd[sl])
         # the platform misalignment ε0 in nominal-platform axes: C_M50_P' = exp([ε×])·C_M50_P
-        if options.formulation == "classical_no_misalignment":
-            eps = np.zeros(3)
-            eps_sig = np.full(3, options.prior_attitude_arcsec * ARCSEC)
-        else:
-            R_mp_est = Rotation.from_rotvec(full_x0[6:9]) * Rotation.from_matrix(C_unit[u])
-            eps_m50 = (R_mp_est * Rotation.from_matrix(C_pm_nominal)).as_rotvec()
-            eps = C_pm_nominal @ eps_m50
-            eps_sig = np.sqrt(np.abs(np.diag(C_pm_nominal @ full_P0[6:9, 6:9] @ C_pm_nominal.T)))
-        out_terms["misalignment"] = (eps, eps_sig)
+        R_mp_est = Rotation.from_rotvec(full_x0[6:9]) * Rotation.from_matrix(C_unit[u])
+        out_terms["misalignment"] = misalignment_estimate(R_mp_est, full_P0[6:9, 6:9], C_pm_nominal)
         by_unit[int(unit)] = out_terms
     main_unit = dominant if dominant in by_unit else int(layout.units[0])
     nb = layout.n_stations
