@@ -343,7 +343,7 @@ def estimate(strapdown: StrapdownData, tracking, initial, frames, options) -> Es
     epoch_index = setup.epoch_index
     prior = flt.InitialPoint(initial.r_m50.copy(), initial.v_m50.copy(),
                              Rotation.from_matrix(inputs.C_platform_m50.T),     # the REFSMMAT: ε0 = 0
-                             np.zeros((1, N_TERMS)), np.zeros(layout.n_stations))
+                             np.zeros((1, N_TERMS)), np.zeros(layout.full_n - layout.bias_offset))
 
     def nominal_at(point, previous):
         nominal = mechanize(inputs, point.r0, point.v0, point.R0, point.terms[0], frames, options.gravity_degree)
@@ -352,7 +352,8 @@ def estimate(strapdown: StrapdownData, tracking, initial, frames, options) -> Es
 
     def residuals(nominal, point):
         return flt.linearize_rows(nominal, setup.j, setup.dt_row, setup.kinds, setup.stations, setup.z,
-                                   point.bias, geometry, frames, layout)
+                                   point.bias, geometry, frames, layout,
+                                   flt.RowModel.of(options, tracking.stations, geometry))
 
     def linearize(nominal, point):
         Phi_nn, Phi_ne = transition(nominal, point.R0.as_matrix(), epoch_index, frames,
@@ -424,7 +425,7 @@ def _result(options, layout, inputs, strapdown, epoch_index, sol, unit, residual
     else:
         terms["misalignment"] = (np.zeros(3), np.full(3, options.prior_attitude_arcsec * flt.ARCSEC))
     nb = layout.n_stations
-    bias_out = sol.point.bias + full_x0[layout.bias_offset:]
+    bias_out = (sol.point.bias + full_x0[layout.bias_offset:])[:nb]
     return Estimate(formulation=options.formulation, t=nominal.t[epoch_index], smoothed=smoothed,
                     filtered=filtered, terms=terms, terms_unit=int(unit), terms_by_unit={},
                     range_bias_m=bias_out, range_bias_sigma_m=sd[layout.bias_offset:layout.bias_offset + nb],
