@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from estimator import station_parameters as stpar
 from estimator import measurements as meas
 from estimator.errors import InputError
 from estimator.records import InitialState, StrapdownData, Tracking
@@ -193,8 +194,9 @@ def fit_to_tracking(strapdown: StrapdownData, tracking: Tracking, frames, option
     sigma = np.asarray(tracking.sigma, float)[rows]
     dt_row = t_m[rows] - ts[j]
     geometry = meas.StationGeometry.from_stations(tracking.stations)
-    layout = build_layout(options, len(tracking.stations.name), stations[kinds == "range"])
-    no_bias = np.zeros(layout.n_stations)
+    layout = build_layout(options, len(tracking.stations.name), stations[kinds == "range"],
+                          row_stations=stations, row_kinds=kinds)      # station parameters: considered below
+    no_bias = np.zeros(layout.n_stations * (1 + stpar.N_PARAM))
     modifiers = RowModel.of(options, tracking.stations, geometry)    # light time, troposphere
     x_ref = np.concatenate([start.r_m50, start.v_m50])
     cache = {}
@@ -231,7 +233,7 @@ def fit_to_tracking(strapdown: StrapdownData, tracking: Tracking, frames, option
 
     x_scale = np.array([1e3, 1e3, 1e3, 1.0, 1.0, 1.0])
     sol = least_squares(residuals, np.zeros(6), jac=jacobian, method="trf", loss="huber", f_scale=3.0,
-                        x_scale=x_scale, xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=50)
+                        x_scale=x_scale, xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=200)
     nominal, y, H = linearize(sol.x)
     r_w = y / sigma
     inl = np.abs(r_w) < 5.0
@@ -242,7 +244,8 @@ def fit_to_tracking(strapdown: StrapdownData, tracking: Tracking, frames, option
     dof = max(int(inl.sum()) - 6, 1)
     chi2 = float(r_w[inl] @ r_w[inl]) / dof
     P_noise = N_inv * max(chi2, 1.0)
-    # consider parameters: ε0 (δθ0), the 15 error terms, the range biases, at their priors
+    # consider parameters: ε0 (δθ0), the 15 error terms, the range biases and the station
+    # parameters (survey, clock, angle biases, troposphere scale), at their priors
     term_sig = options.term_sigmas()
     from estimator.filter import TERM_NAMES
     c_sig = np.concatenate([np.full(3, options.prior_attitude_arcsec * ARCSEC),
@@ -254,6 +257,12 @@ def fit_to_tracking(strapdown: StrapdownData, tracking: Tracking, frames, option
         col = layout.position(layout.bias_offset + int(s))
         cols.append(H[:, col:col + 1])
         b_sig.append(options.prior_range_bias_m)
+    par_sig = stpar.prior_sigmas(options, layout.n_stations)
+    for pos, full in enumerate(layout.full_index):
+        if full >= layout.param_offset:
+            s, p = divmod(int(full) - layout.param_offset, stpar.N_PARAM)
+            cols.append(H[:, pos:pos + 1])
+            b_sig.append(par_sig[s, p])
     J_c = np.concatenate(cols, axis=1) / sigma[:, None]
     c_sig = np.concatenate([c_sig, b_sig])
     S = N_inv @ Ji.T @ J_c[inl]
