@@ -10,6 +10,11 @@ initial state and the error terms, the nominal is re-integrated and re-linearize
 the loop stops when that correction is far below its σ (Gauss–Newton on the MAP problem:
 the prior keeps its original mean; DESIGN.md, "Estimator formulations").
 
+One module (over 700 lines) because the hybrid's state layout, its inputs, its radar-row
+linearization (with the light-time, troposphere and station-parameter modifiers) and the
+assembly of its result all index the same error-state vector; the generic iteration is
+already apart (:mod:`estimator.iteration`), and the layout is the next candidate to move.
+
 Formulations (Heck et al., "Comparison of the Hybrid Inertial Formulation With a
 Classical Inertial Formulation"):
 
