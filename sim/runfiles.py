@@ -53,6 +53,11 @@ def read_manifest(path: Path) -> str | None:
         raise InputError(f"{path}: cannot be read ({exc.strerror})") from None
 
 
+# datasets of a fixed shape, not one row per epoch, and those where NaN means "none"
+_FIXED_SHAPE = {"tracked_s": (2,)}          # the run's tracked arc [first, last] accepted radar row
+_MAY_BE_NAN = {"tracked_s"}                 # NaN: the run has no tracked arc
+
+
 def validate_record(record: dict, where: str) -> dict:
     """Refuse a run record whose arrays are missing their shape or hold a NaN/±inf."""
     t = np.asarray(record["t"])
@@ -66,9 +71,14 @@ def validate_record(record: dict, where: str) -> dict:
         a = np.asarray(value)
         if a.dtype.kind not in "iuf":
             raise InputError(f"{where}: dataset {name} has dtype {a.dtype}, expected numbers (damaged run record)")
-        shape = (n, _WIDTH[name]) if name in _WIDTH else (n,)
+        shape = _FIXED_SHAPE.get(name) or ((n, _WIDTH[name]) if name in _WIDTH else (n,))
         if a.shape != shape:
             raise InputError(f"{where}: dataset {name} has shape {a.shape}, expected {shape} (damaged run record)")
+        if name in _MAY_BE_NAN:
+            if np.isinf(a).any():
+                raise InputError(f"{where}: dataset {name} is infinite (damaged run record; "
+                                 f"delete the file to run it again)")
+            continue
         if not np.isfinite(a).all():
             row = int(np.argwhere(~np.isfinite(a))[0][0])
             raise InputError(f"{where}: dataset {name} row {row} is not finite (damaged run record; "
