@@ -55,6 +55,8 @@ def _cols(names, dimension, **kw):
 
 
 QUATERNION = _cols(("qw", "qx", "qy", "qz"), None)
+LABEL_V = ("vlx", "vly", "vlz")     # strapdown v_m50_label (the classical formulation's input)
+LABEL_F = ("flx", "fly", "flz")     # strapdown f_m50_label, its derivative
 SCHEMAS = {
     "imu": [Column("t", "time"), *QUATERNION, *_cols(("vx", "vy", "vz"), "velocity"),
             Column("valid", None, "bool", required=False)],
@@ -66,10 +68,11 @@ SCHEMAS = {
     "strapdown": [Column("t", "time"), *_cols(("wx", "wy", "wz"), "rate"), *_cols(("fx", "fy", "fz"), "accel"),
                   Column("in_gap", None, "bool"), Column("unit", None, "int"),
                   *_cols(("qw", "qx", "qy", "qz"), None, required=False),
-                  Column("attitude_noise_gain", None, required=False)],
+                  Column("attitude_noise_gain", None, required=False),
+                  *_cols(LABEL_V, "velocity", required=False), *_cols(LABEL_F, "accel", required=False)],
 }
 """The columns of each table (``qw…qz`` of strapdown: q_platform_body, optional; so is its
-``attitude_noise_gain``)."""
+``attitude_noise_gain`` and the labelled velocity ``vlx…vlz`` and its derivative ``flx…flz``)."""
 
 
 # ------------------------------------------------------------------ the manifest
@@ -421,11 +424,16 @@ def import_tables(manifest_path) -> Imported:
             q = _check_quaternion(path, tb)
         if "attitude_noise_gain" in tb:
             _check_finite(path, tb, ["attitude_noise_gain"])
+        labelled = {}
+        for name, cols in (("v_m50_label", LABEL_V), ("f_m50_label", LABEL_F)):
+            if all(c in tb for c in cols):
+                _check_finite(path, tb, list(cols))
+                labelled[name] = _vec(tb, cols)
         C = None if m.strapdown.refsmmat is None else np.asarray(m.strapdown.refsmmat, float)
         strapdown = StrapdownData(t=tb["t"], w_body=_vec(tb, ("wx", "wy", "wz")),
                                   f_body=_vec(tb, ("fx", "fy", "fz")), in_gap=tb["in_gap"],
                                   unit=tb["unit"], q_platform_body=q, C_platform_m50=C,
-                                  attitude_noise_gain=tb.get("attitude_noise_gain"))
+                                  attitude_noise_gain=tb.get("attitude_noise_gain"), **labelled)
     initial = None
     if m.initial_state is not None:
         s = m.initial_state
@@ -518,6 +526,10 @@ def export_tables(h5_path, outdir) -> Path:
             if strapdown.attitude_noise_gain is not None:
                 header.append("attitude_noise_gain")
                 cols.append(strapdown.attitude_noise_gain)
+            for value, names, unit in ((strapdown.v_m50_label, LABEL_V, "mps"), (strapdown.f_m50_label, LABEL_F, "mps2")):
+                if value is not None:
+                    header += [f"{n}_{unit}" for n in names]
+                    cols += list(np.asarray(value, float).T)
             _write_csv(tmp / "strapdown.csv", header, cols)
             manifest["strapdown"] = {"table": "strapdown.csv"}
             if strapdown.C_platform_m50 is not None:
