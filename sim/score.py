@@ -146,7 +146,15 @@ def score_history(history, t: np.ndarray, truth: Truth, tracked: tuple[float, fl
     out["within_3sigma_fraction_tracked"] = float(np.mean(ok[:, arc])) if arc.any() else None
     out["within_3sigma_fraction_untracked"] = float(np.mean(ok[:, ~arc])) if (~arc).any() else None
     out.update({f"within_3sigma_{g}": v for g, v in inside.items()})
+    out.update(arcsec_keys(out))
     return out
+
+
+def arcsec_keys(block: dict) -> dict:
+    """The attitude keys of a ``bet`` / ``filter`` block in arcseconds, the unit a person
+    reads for attitude errors: ``att_rms_arcsec`` … beside each ``…att…_deg`` (kept)."""
+    return {k.removesuffix("_deg") + "_arcsec": (None if v is None else v * 3600.0)
+            for k, v in block.items() if "att_" in k and k.endswith("_deg")}
 
 
 def score_estimate(estimate, truth: Truth) -> dict:
