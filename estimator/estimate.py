@@ -20,7 +20,11 @@ from estimator.h5store import QUATERNION_ORDER, read_array, read_group, write_ar
 
 TERM_UNITS = {"gyro_bias": "rad/s", "accel_bias": "m/s^2", "accel_scale": "1",
               "gyro_g_sensitive": "(rad/s)/(m/s^2)", "gyro_g2_sensitive": "(rad/s)/(m/s^2)^2",
-              "misalignment": "rad"}
+              "misalignment": "rad",
+              **{f"acip_{t}{c}": u for t, u in (("rate_bias", "rad/s"), ("rate_scale_factor", "1"),
+                                                 ("rate_misalignment", "rad"), ("accel_bias", "m/s^2"),
+                                                 ("accel_scale_factor", "1"), ("accel_misalignment", "rad"))
+                 for c in ("", "_calibration")}}
 """The error terms an estimate may carry (platform axes), with their SI units."""
 
 
@@ -142,8 +146,9 @@ class Estimate:
         self.filtered.to_h5(g.require_group("filtered"))
         tg = g.require_group("terms")
         for name, (value, sigma) in self.terms.items():
-            write_array(tg, name, value, TERM_UNITS[name], frame="platform axes")
-            write_array(tg, f"{name}_sigma", sigma, TERM_UNITS[name], frame="platform axes")
+            axes = "ACIP sensor axes" if name.startswith("acip_") else "platform axes"
+            write_array(tg, name, value, TERM_UNITS[name], frame=axes)
+            write_array(tg, f"{name}_sigma", sigma, TERM_UNITS[name], frame=axes)
         tg.attrs["unit"] = self.terms_unit
         for unit, terms in self.terms_by_unit.items():
             ug = tg.require_group(f"imu/{unit}")

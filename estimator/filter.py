@@ -106,6 +106,34 @@ class EstimatorOptions(BaseModel):
         "noise: √(q²/12 + σ_n²)); mapped onto the attitude through the gimbal geometry")
     navbase_pitch_deg: float | None = Field(None, ge=-90.0, le=90.0,
                                             description="IMU case nose-up on the navigation base")
+    dynamic_data: Literal["imu", "acip"] = Field("imu", description="the body data the strapdown "
+                                                 "formulation integrates: the IMU-derived or the ACIP's")
+    acip_calibration: Literal["none", "imu_window"] = Field(
+        "none", description="imu_window: the ACIP terms calibrated against the IMU body data on a "
+        "quiescent window, their covariance the BET's prior")
+    acip_calibration_window_s: tuple[float, float] | None = Field(
+        None, description="the window (IMU time); None: first sample to 10 s before the first roll")
+    acip_clock_offset_s: float | None = Field(None, description="ACIP tag − IMU time; None: estimated")
+    acip_rate_hz: float = Field(10.0, gt=0.0, description="the ACIP data decimated to this rate")
+    acip_passband_hz: float = Field(2.0, gt=0.0)
+    acip_stopband_hz: float = Field(4.5, gt=0.0, description="below the first mode (5.2 Hz) and "
+                                    "the output Nyquist frequency")
+    acip_stopband_db: float = Field(60.0, gt=20.0)
+    # the ACIP's stated statistics (None: resolved from the sensors section, else ACIP spec)
+    prior_acip_rate_bias_dps: tuple[float, float, float] | None = None
+    prior_acip_accel_bias_mg: tuple[float, float, float] | None = None
+    prior_acip_rate_scale_ppm: float | None = Field(None, ge=0.0)
+    prior_acip_accel_scale_ppm: float | None = Field(None, ge=0.0)
+    prior_acip_rate_misalignment_arcsec: float | None = Field(None, ge=0.0)
+    prior_acip_accel_misalignment_arcsec: float | None = Field(None, ge=0.0)
+    acip_rate_noise_dps: float | None = Field(None, ge=0.0, description="white, per package sample")
+    acip_accel_noise_mg: float | None = Field(None, ge=0.0, description="white, per package sample")
+    acip_sample_rate_hz: float | None = Field(None, gt=0.0)
+    acip_modes: list[dict] | None = Field(None, description="structural modes: frequency_hz, "
+                                          "damping_ratio, rate_rms_dps (3), accel_rms_mg (3)")
+    line_search: bool = Field(True, description="damp each Gauss–Newton step by the MAP cost of the "
+                              "noise-free nominal; false: full steps (when process noise moves the "
+                              "trajectory far from any noise-free nominal, as on ACIP data)")
     gate_sigma: float = Field(5.0, gt=0.0, description="reject a measurement beyond this many σ of its innovation")
     gate_arm_position_sigma_m: float = Field(100.0, gt=0.0, description="gating starts once the "
                                              "position σ (largest axis) is below this")
@@ -149,6 +177,17 @@ SENSOR_DEFAULTS = {
     "gyro_random_drift_deg_rt_h": 0.0, "velocity_quantum_mps": 0.01, "downlist_interval_s": 1.0,
     "resolver_sigma_arcsec": 13.3, "navbase_pitch_deg": 10.6}
 """Table 1 (calibrated) values of the sensor fields, for flight data with no better knowledge."""
+SENSOR_DEFAULTS.update({
+    "prior_acip_rate_bias_dps": (0.1, 0.05, 0.05), "prior_acip_accel_bias_mg": (10.0, 5.0, 30.0),
+    "prior_acip_rate_scale_ppm": 2000.0, "prior_acip_accel_scale_ppm": 2000.0,
+    "prior_acip_rate_misalignment_arcsec": 100.0, "prior_acip_accel_misalignment_arcsec": 100.0,
+    "acip_rate_noise_dps": 0.01, "acip_accel_noise_mg": 1.0, "acip_sample_rate_hz": 170.0,
+    "acip_modes": [
+        {"frequency_hz": 5.2, "damping_ratio": 0.02, "rate_rms_dps": [0.04, 0.03, 0.0], "accel_rms_mg": [1.0, 0.0, 4.0]},
+        {"frequency_hz": 8.8, "damping_ratio": 0.02, "rate_rms_dps": [0.02, 0.0, 0.04], "accel_rms_mg": [0.0, 3.0, 0.0]},
+        {"frequency_hz": 13.5, "damping_ratio": 0.03, "rate_rms_dps": [0.05, 0.0, 0.0], "accel_rms_mg": [2.0, 0.0, 1.0]}]})
+"""The ACIP's: 1 % of full scale (±10/5/5 °/s, ±1/0.5/3 g), 2000 ppm, 100″, its noise and
+structural modes (the package's specification as the sensors section states it)."""
 
 
 def options_from(fields: dict) -> EstimatorOptions:
@@ -174,10 +213,11 @@ class StateLayout:
     n_stations: int
     bias_stations: np.ndarray     # stations whose range bias is a state
     units: tuple[int, ...] = (0,)  # IMU units with an error-term block each (hybrid: every unit used)
+    terms_per_unit: int = 15       # error terms per block (15 platform terms; 18 ACIP body terms)
 
     @property
     def bias_offset(self) -> int:
-        return N_NAV + 15 * len(self.units)
+        return N_NAV + self.terms_per_unit * len(self.units)
 
     @property
     def full_n(self) -> int:
@@ -280,10 +320,14 @@ def _check_inputs(strapdown: StrapdownData, tracking: Tracking, initial: Initial
 # ------------------------------------------------------------------------- the estimator
 
 def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState,
-             frames: EarthFrames, options: EstimatorOptions | None = None) -> Estimate:
-    """The BET of one formulation from equivalent strapdown data and tracking (module docstring)."""
+             frames: EarthFrames, options: EstimatorOptions | None = None, acip=None) -> Estimate:
+    """The BET of one formulation from equivalent strapdown data and tracking (module
+    docstring); with ``dynamic_data: acip`` from the ``acip`` record (:mod:`estimator.acip_bet`)."""
     options = (options or EstimatorOptions()).resolve()
     _check_inputs(strapdown, tracking, initial)
+    if options.dynamic_data == "acip":
+        from estimator import acip_bet
+        return acip_bet.estimate(strapdown, acip, tracking, initial, frames, options)
     if options.formulation != "hybrid":
         from estimator import classical
         return classical.estimate(strapdown, tracking, initial, frames, options)
@@ -461,7 +505,7 @@ def iterate(prior: "InitialPoint", nominal_at, linearize, rows_at, P0, Qs, sigma
     history: list[dict] = []
     postfit_reject = np.zeros(len(sigma), bool)
     converged = False
-    P0_diag = np.diag(P0)
+    P0_diag = np.diag(P0) if np.count_nonzero(P0 - np.diag(np.diag(P0))) == 0 else P0
     nominal = nominal_at(point, None)
     for iteration in range(1, options.max_iterations + 1):
         Fs, aux = linearize(nominal, point)
@@ -488,8 +532,11 @@ def iterate(prior: "InitialPoint", nominal_at, linearize, rows_at, P0, Qs, sigma
         # the MAP cost on the same rows; the nominal is re-integrated there and re-linearized
         full = np.zeros(layout.full_n)
         full[layout.full_index] = dx0
-        for alpha in LINE_SEARCH_STEPS:
+        for alpha in (LINE_SEARCH_STEPS if options.line_search else (1.0,)):
             trial = point.moved(alpha * full, layout)
+            if not options.line_search:      # full steps (the cost of a noise-free nominal is no guide)
+                trial_nominal, trial_cost = nominal_at(trial, nominal), float("nan")
+                break
             trial_nominal = nominal_at(trial, nominal)
             trial_cost = map_cost(prior_offset(trial), P0_diag, rows_at(trial_nominal, trial)[0],
                                   sigma, in_cost)
@@ -526,7 +573,7 @@ class InitialPoint:
         """This point plus a correction in full error-state coordinates (C = exp([δθ×])·C)."""
         U = self.terms.shape[0]
         return InitialPoint(self.r0 + full[0:3], self.v0 + full[3:6], Rotation.from_rotvec(full[6:9]) * self.R0,
-                            self.terms + full[N_NAV:layout.bias_offset].reshape(U, 15),
+                            self.terms + full[N_NAV:layout.bias_offset].reshape(U, -1),
                             self.bias + full[layout.bias_offset:])
 
 
@@ -536,8 +583,9 @@ def map_cost(prior_offset: np.ndarray, prior_variance: np.ndarray, residuals: np
     states (P0 is diagonal) + Σ (z − h(x))²/σ² over ``rows`` — what each damped
     Gauss–Newton step must not increase (Bell 1994, the iterated Kalman smoother as
     Gauss–Newton; the step length by backtracking, Nocedal & Wright §3.1)."""
-    return float(np.sum(prior_offset ** 2 / prior_variance)
-                 + np.sum((residuals[rows] / sigma[rows]) ** 2))
+    prior = (np.sum(prior_offset ** 2 / prior_variance) if prior_variance.ndim == 1 else
+             prior_offset @ np.linalg.solve(prior_variance, prior_offset))     # a full P0
+    return float(prior + np.sum((residuals[rows] / sigma[rows]) ** 2))
 
 
 def attitude_noise_body(strapdown: StrapdownData, index: np.ndarray, options: EstimatorOptions) -> np.ndarray:
@@ -621,10 +669,13 @@ def _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, fram
     return y, np.ascontiguousarray(H[:, layout.full_index])
 
 
-def _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options, layout):
-    """filterpy forward pass, one scalar update per measurement row, NIS gating."""
+def _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options, layout, inputs=None):
+    """filterpy forward pass, one scalar update per measurement row, NIS gating; ``inputs``
+    (E, n): a known input u_e added in each prediction (x = Φx + u, filterpy's B = I)."""
     n = len(x0)
     kf = KalmanFilter(dim_x=n, dim_z=1)
+    if inputs is not None:
+        kf.B = np.eye(n)
     kf.inv = _inv_1x1          # scalar updates: S is 1×1 (np.linalg.inv costs ~10 µs a call)
     kf.x = x0.reshape(n, 1).copy()
     kf.P = P0.copy()
@@ -653,7 +704,7 @@ def _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options
         if e > 0:
             kf.F = Fs[e]
             kf.Q = Qs[e]
-            kf.predict()
+            kf.predict(u=None if inputs is None else inputs[e][:, None])
         for r in range(starts[e], starts[e + 1]):
             h = Hr[r]
             P = kf.P

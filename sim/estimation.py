@@ -30,7 +30,16 @@ def estimator_options(scenario) -> EstimatorOptions:
     imu = scenario.sensors.platform_imu
     resolver = math.hypot(imu.resolver_quantum_arcsec / math.sqrt(12.0), imu.resolver_noise_arcsec)
     track = scenario.sensors.tracking
+    acip = scenario.sensors.acip
     return scenario.estimate.resolve(
+        prior_acip_rate_bias_dps=tuple(acip.rate_bias_sigma_pct_fs / 100.0 * x for x in acip.rate_full_scale_dps),
+        prior_acip_accel_bias_mg=tuple(acip.accel_bias_sigma_pct_fs / 100.0 * 1e3 * x for x in acip.accel_full_scale_g),
+        prior_acip_rate_scale_ppm=acip.rate_scale_factor_sigma_ppm,
+        prior_acip_accel_scale_ppm=acip.accel_scale_factor_sigma_ppm,
+        prior_acip_rate_misalignment_arcsec=acip.rate_misalignment_sigma_arcsec,
+        prior_acip_accel_misalignment_arcsec=acip.accel_misalignment_sigma_arcsec,
+        acip_rate_noise_dps=acip.rate_noise_sigma_dps, acip_accel_noise_mg=acip.accel_noise_sigma_mg,
+        acip_sample_rate_hz=acip.rate_hz, acip_modes=[m.model_dump(mode="json") for m in acip.modes],
         prior_attitude_arcsec=max(imu.sigma("misalignment_arcsec"), 1.0),
         prior_gyro_bias_deg_h=imu.sigma("gyro_bias_deg_h"),
         prior_accel_bias_ug=imu.sigma("accel_bias_ug"),

@@ -95,10 +95,12 @@ def execute(scenario: Scenario, truth: Truth | None = None) -> RunResult:
         sd = preprocessed.strapdown
         initial = initial_state(truth, float(sd.t[0]), options, scenario.seed)
         est = run_estimator(sd, sensors.tracking, initial,
-                            EarthFrames(scenario.epoch_utc, scenario.dut1_s), options)
+                            EarthFrames(scenario.epoch_utc, scenario.dut1_s), options, acip=sensors.acip)
         clock["estimate_s"] = time.perf_counter() - mark
         true_bias = sensors.errors["tracking"]["range_bias_m"][0]
-        summary.update(estimate_summary(est, truth, sd, sensors.errors.get("platform_imu", {}), true_bias))
+        summary.update(estimate_summary(est, truth, sd, sensors.errors.get("platform_imu", {}), true_bias,
+                                        sensors.errors.get("acip")))
+        summary["dynamic_data"] = options.dynamic_data
         unit = preferred_unit(sd)
         if scenario.feed_back_corrections and unit > 0:
             corrected = preprocess(sensors.imu, scenario.preprocess, corrections={unit: est.corrections()})

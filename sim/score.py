@@ -74,7 +74,7 @@ def preferred_unit(strapdown: StrapdownData) -> int:
 
 
 def estimate_summary(est, truth: Truth, strapdown: StrapdownData, imu_errors: dict | None = None,
-                     true_range_bias_m=None) -> dict:
+                     true_range_bias_m=None, acip_errors: dict | None = None) -> dict:
     """The estimator's blocks of a run summary: ``formulation``, :func:`score_estimate`'s
     ``bet``/``filter``, ``iterations``, ``converged``, ``residuals``, and — given the
     sensors' drawn errors and the stations' true range biases — ``terms``."""
@@ -82,7 +82,8 @@ def estimate_summary(est, truth: Truth, strapdown: StrapdownData, imu_errors: di
            "iterations": est.iterations, "converged": est.converged,
            "residuals": residual_counts(est.residuals)}
     if imu_errors is not None and true_range_bias_m is not None:
-        out["terms"] = score_terms(est, imu_errors, preferred_unit(strapdown), np.asarray(true_range_bias_m, float))
+        out["terms"] = score_terms(est, imu_errors, preferred_unit(strapdown), np.asarray(true_range_bias_m, float),
+                                   acip_errors)
     return out
 
 
@@ -173,14 +174,31 @@ TERM_YAML = {"gyro_bias": ("gyro_bias_deg_h", np.pi / 180.0 / 3600.0),
 """Estimate term → (the sensor's drawn term in /sensor_errors/platform_imu, YAML unit in SI)."""
 
 
-def score_terms(estimate, imu_errors: dict, unit: int, range_bias_true_m: np.ndarray) -> dict:
+ACIP_YAML = {"rate_bias": ("dps", np.pi / 180.0), "accel_bias": ("mg", 1e-3 * G0_MPS2),
+             "rate_scale_factor": ("ppm", 1e-6), "accel_scale_factor": ("ppm", 1e-6),
+             "rate_misalignment": ("arcsec", np.pi / 180.0 / 3600.0),
+             "accel_misalignment": ("arcsec", np.pi / 180.0 / 3600.0)}
+"""ACIP term (``acip_<name>``, ``acip_<name>_calibration``; drawn in /sensor_errors/acip/<name>)
+→ (the unit of the summary, SI of that unit)."""
+
+
+def score_terms(estimate, imu_errors: dict, unit: int, range_bias_true_m: np.ndarray,
+                acip_errors: dict | None = None) -> dict:
     """Estimated error terms against the drawn ones of the unit that fed the estimator, in
     the YAML units: ``{name: {"estimate": [..], "sigma": [..], "true": [..], "z": [..]}}``
     (z = (estimate − true)/σ; None where the term is not estimated)."""
     out = {}
     for name, (value, sigma) in estimate.terms.items():
-        yaml_name, si = TERM_YAML[name]
-        true = imu_errors.get(f"{unit}/{yaml_name}")
+        if name.startswith("acip_"):
+            drawn = name.removeprefix("acip_").removesuffix("_calibration")
+            suffix, si = ACIP_YAML[drawn]
+            true = (acip_errors or {}).get(drawn)
+            if true is not None:        # drawn in SI
+                true = np.asarray(true[0] if isinstance(true, tuple) else true, float) / si
+            name = f"{name}_{suffix}"
+        else:
+            yaml_name, si = TERM_YAML[name]
+            true = imu_errors.get(f"{unit}/{yaml_name}")
         if true is None:
             continue
         true = np.asarray(true[0] if isinstance(true, tuple) else true, float)

@@ -19,17 +19,29 @@ def handle(args) -> int:
     output = args.output or source.with_name(source.stem + ".bet.h5")
     checked_output(output, source, args.tracking)
     fields = {"formulation": args.formulation} if args.formulation else {}
+    if args.dynamic_data:
+        fields["dynamic_data"] = args.dynamic_data
+    if args.acip_calibration:
+        fields["acip_calibration"] = args.acip_calibration
     options = options_from(fields)
     strapdown, tracking, initial, frames = read_inputs(source, args.tracking)
+    acip = None
+    if options.dynamic_data == "acip":
+        from estimator.records import AcipData
+        with open_h5(source) as f:
+            if "acip" not in f:
+                raise InputError(f"{source}: --dynamic-data acip but the file holds no /acip")
+            acip = AcipData.from_h5(f)
     start = time.perf_counter()
     try:
-        est = estimate(strapdown, tracking, initial, frames, options)
+        est = estimate(strapdown, tracking, initial, frames, options, acip=acip)
     except InputError as exc:
         blame = args.tracking if (args.tracking and str(exc).startswith("tracking")) else source
         raise InputError(f"{blame}: {exc}") from None
     elapsed = time.perf_counter() - start
     from sim.score import residual_counts
-    summary = {"file": str(source), "formulation": est.formulation, "iterations": est.iterations,
+    summary = {"file": str(source), "formulation": est.formulation, "dynamic_data": options.dynamic_data,
+               "iterations": est.iterations,
                "converged": est.converged, "timing": {"estimate_s": round(elapsed, 3)},
                "residuals": residual_counts(est.residuals), "output": str(output)}
     with open_h5(source) as f:
@@ -73,6 +85,12 @@ def register(subparsers) -> None:
     p.add_argument("--tracking", type=Path, help="HDF5 file with /tracking (default: FILE)")
     p.add_argument("-o", "--output", type=Path, default=None,
                    help="output HDF5 file: FILE's groups plus /estimate/<formulation> (default FILE.bet.h5)")
+    p.add_argument("--dynamic-data", choices=["imu", "acip"], default=None,
+                   help="the body data of the strapdown formulation: imu (the preprocessor's /strapdown, "
+                        "default) or acip (/acip, paper eqs. 1-2)")
+    p.add_argument("--acip-calibration", choices=["none", "imu_window"], default=None,
+                   help="with --dynamic-data acip: imu_window calibrates the ACIP terms against the IMU "
+                        "body data before the first roll")
     p.add_argument("--formulation", choices=["hybrid", "classical", "classical_no_misalignment"],
                    help="default hybrid")
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")

@@ -69,6 +69,13 @@ class StructuralMode(StrictModel):
     accel_rms_mg: NonNeg3 = (0.0, 0.0, 0.0)
 
 
+class AcipGap(StrictModel):
+    """A telemetry gap of the ACIP record (true time)."""
+
+    start_s: float
+    length_s: float = Field(gt=0.0)
+
+
 class AcipSettings(StrictModel):
     """The ``sensors.acip`` section (defaults: the paper's 1 %-of-full-scale package)."""
 
@@ -91,6 +98,7 @@ class AcipSettings(StrictModel):
     accel_misalignment_sigma_arcsec: float = Field(100.0, ge=0.0)
     rate_noise_sigma_dps: float = Field(0.01, ge=0.0, description="white, per 170 Hz sample")
     accel_noise_sigma_mg: float = Field(1.0, ge=0.0, description="white, per 170 Hz sample")
+    gaps: list[AcipGap] = Field([], description="samples lost: none taken in [start_s, start_s + length_s) (true time)")
     modes: list[StructuralMode] = [
         StructuralMode(frequency_hz=5.2, damping_ratio=0.02, rate_rms_dps=(0.04, 0.03, 0.0),
                        accel_rms_mg=(1.0, 0.0, 4.0)),      # wing first bending
@@ -258,6 +266,11 @@ def simulate(settings: AcipSettings, truth, frames, seed: np.random.SeedSequence
     data = AcipData(t=t + offset, w_body=w_m, f_body=f_m, lever_arm_m=r)
     if settings.thin_to_hz is not None:
         data = thin(data, settings.thin_to_hz)
+    if settings.gaps:                     # lost samples (after any thinning: the record's gap)
+        keep = np.ones(len(data.t), bool)
+        for g in settings.gaps:
+            keep &= ~((data.t - offset >= g.start_s - 1e-9) & (data.t - offset < g.start_s + g.length_s - 1e-9))
+        data = AcipData(t=data.t[keep], w_body=data.w_body[keep], f_body=data.f_body[keep], lever_arm_m=r)
     errors = {
         "rate_bias": (cal.rate.bias, "rad/s"), "rate_scale_factor": (cal.rate.scale_factor, "1"),
         "rate_misalignment": (cal.rate.misalignment, "rad"),
