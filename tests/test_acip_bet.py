@@ -1,0 +1,171 @@
+"""The ACIP BET's pieces (estimator/acip_bet.py): the anti-alias filter against its stated
+bands, each error term's effect against the closed-form linear error equations (Φ), the
+mechanization on errors-off ACIP data against the truth, the calibration's recovery of the
+biases, the modes' noise model against the simulator's spectrum."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.interpolate import CubicSpline
+from scipy.signal import freqz
+from scipy.spatial.transform import Rotation, Slerp
+
+from estimator import acip_bet as ab
+from estimator.filter import EstimatorOptions
+from estimator.frames import EarthFrames
+from estimator.preprocess import preprocess
+from estimator.strapdown import integrate
+
+OPTIONS = EstimatorOptions(dynamic_data="acip").resolve()
+
+
+def _acip(sts1_truth, **update):
+    """The scenario's ACIP with ``update`` (errors off by default: every term zero)."""
+    from sim.sensors import acip as acip_sim
+    from sim.sensors import seeds
+    scenario, truth = sts1_truth
+    off = {"rate_bias_sigma_pct_fs": 0.0, "accel_bias_sigma_pct_fs": 0.0, "rate_scale_factor_sigma_ppm": 0.0,
+           "accel_scale_factor_sigma_ppm": 0.0, "rate_misalignment_sigma_arcsec": 0.0,
+           "accel_misalignment_sigma_arcsec": 0.0, "rate_noise_sigma_dps": 0.0, "accel_noise_sigma_mg": 0.0,
+           "modes": [], "saturate": False}
+    settings = scenario.sensors.acip.model_copy(update={**off, **update})
+    return acip_sim.simulate(settings, truth, None, seeds(scenario.seed)["acip"])
+
+
+@pytest.fixture(scope="module")
+def strapdown(sts1_truth):
+    from sim.sensors import platform_imu, sense
+    scenario, truth = sts1_truth
+    imu = scenario.sensors.platform_imu.model_copy(update=platform_imu.ERRORS_OFF)
+    sensors = sense(scenario.model_copy(update={"sensors": scenario.sensors.model_copy(
+        update={"platform_imu": imu})}), truth)
+    return preprocess(sensors.imu, scenario.preprocess).strapdown
+
+
+def _truth_nav(truth, t):
+    r = CubicSpline(truth.t, truth.r_m50, axis=0)(t)
+    v = CubicSpline(truth.t, truth.v_m50, axis=0)(t)
+    R = Slerp(truth.t, Rotation.from_quat(truth.q_m50_body, scalar_first=True))(t)
+    return r, v, R
+
+
+def test_anti_alias_filter_bands():
+    """Passband ripple and stopband attenuation of the FIR as stated (2 Hz / 4.5 Hz / 60 dB),
+    every structural mode (5.2, 8.8, 13.5 Hz) in the stopband; freqz, not our formula."""
+    taps, down = ab.anti_alias_filter(170.0, OPTIONS)
+    assert down == 17
+    f, h = freqz(taps, worN=np.linspace(0.0, 85.0, 8501), fs=170.0)
+    g = np.abs(h)
+    ripple = np.max(np.abs(g[f <= 2.0] - 1.0))
+    stop = 20 * np.log10(np.max(g[f >= 4.5]))
+    modes = [20 * np.log10(np.abs(freqz(taps, worN=[fm], fs=170.0)[1][0])) for fm in (5.2, 8.8, 13.5)]
+    print(f"\nFIR {len(taps)} taps: passband ripple {ripple:.2e}, stopband max {stop:.1f} dB, "
+          f"modes {', '.join(f'{m:.0f}' for m in modes)} dB")
+    assert ripple < 2e-3            # a 60 dB Kaiser design: δ = 1e-3
+    assert -65.0 < stop < -58.0
+    assert max(modes) < -58.0
+
+
+@pytest.mark.parametrize("block", range(6))
+def test_term_effect_matches_linear_error_equations(sts1_truth, strapdown, block):
+    """Each term alone (rate/accel bias, scale factor, misalignment): the mechanization's
+    response to it over 450–1000 s against the closed-form error equations of the module
+    docstring (δθ̇ = C δω, δv̇ = G δr − [a×]δθ + C δf) as Φ integrates them."""
+    scenario, truth = sts1_truth
+    frames = EarthFrames(scenario.epoch_utc, scenario.dut1_s)
+    data, _ = _acip(sts1_truth)
+    inp = ab.acip_inputs(data, strapdown, OPTIONS)
+    keep = inp.t <= 1000.0
+    inp = ab.AcipInputs(inp.t[keep], inp.w_m[keep], inp.f_m[keep], inp.lever_arm_m, inp.clock_offset_s,
+                        inp.in_gap[keep])
+    r0, v0, R0 = _truth_nav(truth, inp.t[0])
+    size = (1e-5, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3)[block]      # rad/s, 1, rad, m/s², 1, rad
+    dx = np.zeros(18)
+    dx[3 * block:3 * block + 3] = size * np.array([1.0, -0.7, 0.4])
+
+    def nominal(terms):
+        w, f = ab.corrected(inp, terms)
+        return integrate(inp.t, w, f, r0, v0, R0.as_quat(scalar_first=True), frames), w, f
+
+    n0, w, f = nominal(np.zeros(18))
+    n1 = nominal(dx)[0]
+    epochs = np.unique(np.r_[np.arange(0, len(inp.t), 10), len(inp.t) - 1])
+    Pnn, Pne = ab.transition(n0, w, f, epochs, frames)
+    lin = np.zeros(9)
+    for e in range(1, len(epochs)):
+        lin = Pnn[e] @ lin + Pne[e] @ dx
+    # a term δ (true − nominal) moves the truth; the nominal with δ removed differs by −lin
+    resp = np.r_[n1.r[-1] - n0.r[-1], n1.v[-1] - n0.v[-1],
+                 (Rotation.from_quat(n1.q[-1], scalar_first=True)
+                  * Rotation.from_quat(n0.q[-1], scalar_first=True).inv()).as_rotvec()]
+    for k, name in ((0, "position"), (3, "velocity"), (6, "attitude")):
+        a, b = resp[k:k + 3], lin[k:k + 3]
+        if np.linalg.norm(b) == 0.0:
+            assert np.linalg.norm(a) < 1e-12
+            continue
+        rel = np.linalg.norm(a - b) / np.linalg.norm(b)
+        print(f"\n{ab.ACIP_TERMS[block]} {name}: |Δ| {np.linalg.norm(b):.3e}, relative difference {rel:.2e}")
+        assert rel < 0.02
+
+
+def test_errors_off_acip_reproduces_truth(sts1_truth, strapdown):
+    """The mechanization fed the ACIP's errors-off data (lever arm and clock kept) closes on
+    the truth; the closure is set by the anti-alias filter's 2 Hz passband (the rigid-body
+    content above it, at the roll reversals) and the estimated clock offset."""
+    scenario, truth = sts1_truth
+    frames = EarthFrames(scenario.epoch_utc, scenario.dut1_s)
+    data, errors = _acip(sts1_truth)
+    inp = ab.acip_inputs(data, strapdown, OPTIONS)
+    w, f = ab.corrected(inp, np.zeros(18))
+    r0, v0, R0 = _truth_nav(truth, inp.t[0])
+    nom = integrate(inp.t, w, f, r0, v0, R0.as_quat(scalar_first=True), frames)
+    r, v, R = _truth_nav(truth, inp.t)
+    dr = np.linalg.norm(nom.r - r, axis=1).max()
+    dv = np.linalg.norm(nom.v - v, axis=1).max()
+    att = np.linalg.norm((R * Rotation.from_quat(nom.q, scalar_first=True).inv()).as_rotvec(), axis=1).max()
+    clock = inp.clock_offset_s - float(errors["clock_offset_s"][0])
+    print(f"\nerrors-off ACIP over {inp.t[0]:.0f}–{inp.t[-1]:.0f} s: max |δr| {dr:.3f} m, |δv| {dv:.4f} m/s, "
+          f"|δθ| {math.degrees(att) * 3600:.2f} arcsec; clock offset error {clock * 1e3:.3f} ms")
+    assert abs(clock) < 1e-3
+    assert dr < 1.3 and dv < 0.006 and math.degrees(att) * 3600 < 1.0     # measured 0.64 m, 2.8 mm/s, 0.46″
+
+
+def test_calibration_recovers_biases_alone(sts1_truth, strapdown):
+    """Rate and acceleration biases alone (1 % of full scale), no noise: the IMU-window
+    calibration returns the drawn values within 3σ of its own covariance, which is far
+    below the stated σ."""
+    data, errors = _acip(sts1_truth, rate_bias_sigma_pct_fs=1.0, accel_bias_sigma_pct_fs=1.0)
+    inp = ab.acip_inputs(data, strapdown, OPTIONS)
+    cal = ab.calibrate(inp, strapdown, OPTIONS)
+    sd = np.sqrt(np.diag(cal.covariance))
+    for off, key in ((0, "rate_bias"), (9, "accel_bias")):
+        true = np.asarray(errors[key][0], float)
+        z = (cal.mean[off:off + 3] - true) / sd[off:off + 3]
+        print(f"\n{key}: true {true}, estimate {cal.mean[off:off + 3]}, z {z}")
+        assert np.all(np.abs(z) < 3.0)
+        assert np.all(sd[off:off + 3] < 0.05 * ab.stated_sigmas(OPTIONS)[off:off + 3])
+
+
+@pytest.mark.parametrize("frequency_hz, damping", [(5.2, 0.02), (8.8, 0.02), (13.5, 0.03)])
+def test_mode_noise_model_matches_simulated_modes(frequency_hz, damping):
+    """Each mode's low-frequency PSD 4ζa²/ω (the filter's model) against the variance growth
+    of the simulator's own mode (sim.sensors.acip._unit_mode, 170 Hz, unit rms) integrated
+    over 10 s blocks, 20 entries' worth (1830 s each): the mean ratio has σ ≈ 2.5 %."""
+    from sim.sensors.acip import StructuralMode, _unit_mode
+    mode = StructuralMode(frequency_hz=frequency_hz, damping_ratio=damping)
+    dt, T = 1.0 / 170.0, 10.0
+    m = int(T / dt)
+    options = OPTIONS.model_copy(update={"acip_rate_noise_dps": 0.0, "acip_modes": [
+        {"frequency_hz": frequency_hz, "damping_ratio": damping, "rate_rms_dps": [math.degrees(1.0), 0, 0],
+         "accel_rms_mg": [0, 0, 0]}]})
+    predicted = ab.noise_psd(options)[0, 0]
+    ratios = []
+    for seed in range(20):
+        y = _unit_mode(mode, dt, int(1830.0 / dt), np.random.default_rng(seed))
+        k = len(y) // m
+        ratios.append((y[:k * m].reshape(k, m).sum(axis=1) * dt).var() / T / predicted)
+    print(f"\nmode {frequency_hz} Hz: simulated / model {np.mean(ratios):.3f} ± {np.std(ratios) / np.sqrt(20):.3f}")
+    assert abs(np.mean(ratios) - 1.0) < 0.1
