@@ -101,7 +101,7 @@ class AcipInputs:
 def acip_inputs(acip: AcipData, strapdown: StrapdownData, options) -> AcipInputs:
     """Clock offset, anti-alias decimation and interpolation onto t0 + k/acip_rate_hz
     over the strapdown span (module docstring). A gap in the record (samples missing) is
-    bridged before the filter by a cubic spline through the samples around it."""
+    bridged before the filter (:func:`bridge`)."""
     t_raw = np.asarray(acip.t, float)
     if len(t_raw) < 100:
         raise InputError("acip: fewer than 100 samples")
@@ -113,7 +113,7 @@ def acip_inputs(acip: AcipData, strapdown: StrapdownData, options) -> AcipInputs
     missing = np.ones(len(grid), bool)
     missing[k] = False
     if missing.any():
-        data = CubicSpline(t_raw, data, axis=0)(grid)
+        data = bridge(grid, k, data)
     if options.acip_clock_offset_s is not None:
         offset = float(options.acip_clock_offset_s)
     else:
@@ -137,6 +137,21 @@ def acip_inputs(acip: AcipData, strapdown: StrapdownData, options) -> AcipInputs
     in_gap = gap_out[np.clip(np.searchsorted(t_out, t), 0, len(t_out) - 1)]
     return AcipInputs(t=t, w_m=np.ascontiguousarray(y[:, :3]), f_m=np.ascontiguousarray(y[:, 3:]),
                       lever_arm_m=np.asarray(acip.lever_arm_m, float), clock_offset_s=offset, in_gap=in_gap)
+
+
+def bridge(grid: np.ndarray, k: np.ndarray, data: np.ndarray, average_s: float = 0.5) -> np.ndarray:
+    """``data`` (taken at ``grid[k]``) on the whole ``grid``, each gap bridged by the straight
+    line between the means of ``average_s`` of samples on either side (a spline through
+    170 Hz samples with the modes on them would swing by their derivatives across seconds)."""
+    out = np.full((len(grid), data.shape[1]), np.nan)
+    out[k] = data
+    n = max(1, int(round(average_s / (grid[1] - grid[0]))))
+    for i in np.flatnonzero(np.diff(k) > 1):
+        a, b = k[i], k[i + 1]
+        left, right = data[max(0, i - n + 1):i + 1].mean(axis=0), data[i + 1:i + 1 + n].mean(axis=0)
+        s = (grid[a + 1:b] - grid[a]) / (grid[b] - grid[a])
+        out[a + 1:b] = left + s[:, None] * (right - left)
+    return out
 
 
 def calibration_from_vector(x: np.ndarray) -> AcipCalibration:

@@ -164,6 +164,22 @@ def acip_comparison(ctx: Context) -> dict:
     return out
 
 
+def acip_bet(ctx: Context) -> dict:
+    """The ACIP BET (IMU-window calibration) and the IMU BET of the same flight (the
+    sts1_nominal run: the same draws of every IMU and tracking error)."""
+    r, base = ctx.run("acip_bet"), ctx.run("sts1_nominal")
+    out = run_metrics(r)
+    out["acip.converged"] = float(r.summary["converged"])
+    for k in ("within_3sigma_fraction_tracked", "within_3sigma_fraction_untracked"):
+        out[f"acip.bet_{k}"] = r.summary["bet"][k]
+    for k in ("tracked_pos_rms_m", "pos_rms_m", "tracked_att_rms_deg", "att_rms_deg"):
+        out[f"acip.bet_{k}_over_imu"] = r.summary["bet"][k] / base.summary["bet"][k]
+    for name in ("acip_rate_bias_dps", "acip_accel_bias_mg", "acip_rate_bias_calibration_dps"):
+        for axis, z in zip("xyz", r.summary["terms"][name]["z"]):
+            out[f"acip.{name}_z.{axis}"] = z
+    return out
+
+
 def singularity(ctx: Context) -> dict:
     from estimator.preprocess import preprocess
     from sim.scenario import load_scenario
@@ -239,6 +255,7 @@ CASES = {c.name: c for c in (
     Case("radar_outliers", radar_outliers, {**COUNTS, "outliers.count": 0.0, "outliers.accepted": 0.0,
                                             "outliers.good_rejected": 0.0}),
     Case("acip_comparison", acip_comparison, COUNTS),
+    Case("acip_bet", acip_bet, {**COUNTS, "acip.converged": 0.0}),
     Case("singularity", singularity, COUNTS),
     Case("sts1_rcs", sts1_rcs, COUNTS),
     Case("misalignment_sweep", misalignment_sweep, {}),

@@ -142,3 +142,17 @@ def test_misalignment_sweep_hybrid_independent_classical_solves_it(suite):
     assert 0.9 <= m["sweep.classical_no_misalignment.att_slope"] <= 1.1
     pos = [m[f"sweep.{e}deg.classical_no_misalignment.tracked_pos_rms_m"] for e in eps]
     assert np.all(np.diff(pos) > 0.0)
+
+
+def test_acip_bet_is_consistent_and_worse_than_the_imu_bet(suite):
+    """Issue 16: the strapdown formulation on the ACIP's body data (IMU-window calibration)
+    converges with every radar row accepted and its σ covering its errors on both arcs; its
+    roll-rate bias (0.1 °/s 1σ) solved within 3σ; and it is the worse BET — the paper's
+    reason for the IMU — on the same flight (the IMU BET: the sts1_nominal run)."""
+    m = suite("acip_bet")
+    assert m["acip.converged"] == 1.0
+    assert m["acip.bet_within_3sigma_fraction_tracked"] >= 0.95
+    assert m["acip.bet_within_3sigma_fraction_untracked"] >= 0.95
+    assert all(abs(m[f"acip.acip_rate_bias_dps_z.{a}"]) < 3.0 for a in "xyz")
+    assert m["acip.bet_tracked_att_rms_deg_over_imu"] > 3.0       # measured 6.1
+    assert m["acip.bet_pos_rms_m_over_imu"] > 5.0                 # measured 10.0
