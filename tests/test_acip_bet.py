@@ -108,7 +108,7 @@ def test_term_effect_matches_linear_error_equations(sts1_truth, strapdown, block
             continue
         rel = np.linalg.norm(a - b) / np.linalg.norm(b)
         print(f"\n{ab.ACIP_TERMS[block]} {name}: |Δ| {np.linalg.norm(b):.3e}, relative difference {rel:.2e}")
-        assert rel < 0.02
+        assert rel < 5e-3                 # measured ≤ 2.4e-3 (second order in the 1e-5 rad/s bias)
 
 
 def test_errors_off_acip_reproduces_truth(sts1_truth, strapdown):
@@ -169,3 +169,27 @@ def test_mode_noise_model_matches_simulated_modes(frequency_hz, damping):
         ratios.append((y[:k * m].reshape(k, m).sum(axis=1) * dt).var() / T / predicted)
     print(f"\nmode {frequency_hz} Hz: simulated / model {np.mean(ratios):.3f} ± {np.std(ratios) / np.sqrt(20):.3f}")
     assert abs(np.mean(ratios) - 1.0) < 0.1
+
+
+def test_uncorrected_acip_loses_the_attitude_before_tracking(sts1_truth, strapdown):
+    """The ACIP as drawn for sts1 (seed 1: every error of the scenario's sensors.acip)
+    integrated with nothing solved, from the true initial state: its 1 %-of-full-scale
+    roll bias turns the attitude by tens of degrees before the first roll and about 180°
+    by the time tracking starts (1367 s) — beyond any linearization."""
+    scenario, truth = sts1_truth
+    from sim.sensors import acip as acip_sim
+    from sim.sensors import seeds
+    frames = EarthFrames(scenario.epoch_utc, scenario.dut1_s)
+    data, errors = acip_sim.simulate(scenario.sensors.acip, truth, None, seeds(scenario.seed)["acip"])
+    inp = ab.acip_inputs(data, strapdown, OPTIONS)
+    w, f = ab.corrected(inp, np.zeros(18))
+    r0, v0, R0 = _truth_nav(truth, inp.t[0])
+    nom = integrate(inp.t, w, f, r0, v0, R0.as_quat(scalar_first=True), frames)
+    out = {}
+    for t in (700.0, 1000.0, 1367.0):
+        i = int(np.searchsorted(inp.t, t))
+        R = _truth_nav(truth, inp.t[i])[2]
+        out[t] = math.degrees(np.linalg.norm((R * Rotation.from_quat(nom.q[i], scalar_first=True).inv()).as_rotvec()))
+    print(f"\nroll bias drawn {math.degrees(errors['rate_bias'][0][0]):.4f} °/s; attitude error "
+          + ", ".join(f"{t:.0f} s {a:.1f}°" for t, a in out.items()))
+    assert out[700.0] > 30.0 and out[1367.0] > 90.0        # measured 65°, 176°
