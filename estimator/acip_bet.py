@@ -436,7 +436,7 @@ def estimate(strapdown: StrapdownData, acip: AcipData, tracking, initial, frames
         return w_cache[key]
 
     def rows_at(nom, bias):
-        return flt._linearize_rows(nom, setup.j, setup.dt_row, setup.kinds, setup.stations, setup.z,
+        return flt.linearize_rows(nom, setup.j, setup.dt_row, setup.kinds, setup.stations, setup.z,
                                    bias, geometry, frames, layout)
 
     prior = flt.InitialPoint(r0, v0, q0, prior_terms.reshape(1, N_ACIP), np.zeros(layout.n_stations))
@@ -446,7 +446,7 @@ def estimate(strapdown: StrapdownData, acip: AcipData, tracking, initial, frames
     C_e = Rotation.from_quat(nom.q[epoch_index], scalar_first=True).as_matrix()
     Qs = process_noise(inputs.t[epoch_index], C_e, nom.a_sf[epoch_index], S, 9, layout)
     sol = smooth_iterated(prior, nom, w, f, data_for, rows_at, P0, Qs, setup, layout, options, frames)
-    return _result(options, layout, inputs, epoch_index, sol, sol.residuals(setup), calibration)
+    return _result(options, layout, inputs, epoch_index, sol, setup.residuals(sol), calibration)
 
 
 def piecewise_nominal(t, w, f, epoch_index, r_e, v_e, R_e, frames, gravity_degree):
@@ -492,9 +492,10 @@ def smooth_iterated(prior, nom, w, f, data_for, rows_at, P0, Qs, setup, layout, 
     the previous smoothed trajectory (the nominal restarted at every epoch from it, the
     defects the filter's known inputs), so the process noise — here km and tenths of a degree
     of structural-mode and noise random walk — moves the linearization point too (the
-    initial-point iteration of :func:`estimator.filter.iterate` can only move t0). Stops when
+    initial-point iteration of :func:`estimator.iteration.iterate` can only move t0). Stops when
     every epoch's correction is below ``convergence_sigma`` of its σ."""
     from estimator import filter as flt
+    from estimator.iteration import IterationResult, forward_pass
     idx = layout.full_index
     epoch_index = setup.epoch_index
     E = len(epoch_index)
@@ -513,8 +514,9 @@ def smooth_iterated(prior, nom, w, f, data_for, rows_at, P0, Qs, setup, layout, 
                                 (prior.R0 * Rotation.from_quat(nom.q[0], scalar_first=True).inv()).as_rotvec(),
                                 prior.terms[0] - terms, prior.bias - bias])
         x0 = full0[idx]
-        kf, Xs, Ps, innov, nis, accepted, reason = flt._forward(
-            x0, P0, Fs, Qs, y_pre, H, setup.sigma, setup.row_epoch, postfit_reject, options, layout, inputs=U)
+        kf, Xs, Ps, innov, nis, accepted, reason = forward_pass(
+            x0, P0, Fs, Qs, y_pre, H, setup.sigma, setup.row_epoch, postfit_reject, options,
+            [layout.position(i) for i in range(3)], inputs=U)
         xs, Pss = rts_with_input(Xs, Ps, Fs, Qs, U)
         sd = np.sqrt(np.einsum("eii->ei", Pss))
         ratio = float(np.max(np.abs(xs[:, :, 0]) / sd))
@@ -539,8 +541,8 @@ def smooth_iterated(prior, nom, w, f, data_for, rows_at, P0, Qs, setup, layout, 
         postfit_reject &= accepted | (reason == "post-fit")
     point = flt.InitialPoint(nom.r[0], nom.v[0], Rotation.from_quat(nom.q[0], scalar_first=True),
                              terms.reshape(1, N_ACIP), bias)
-    return flt.Solution(point, (nom, w, f), None, Xs, Ps, xs, Pss, innov, nis, postfit, accepted, reason,
-                        iteration, converged, history)
+    return IterationResult(point, (nom, w, f), Xs, Ps, xs, Pss, innov, nis, postfit, accepted, reason,
+                           iteration, converged, history)
 
 
 

@@ -36,7 +36,7 @@ Error state, full layout (the one :func:`estimator.filter.build_layout` indexes)
 so the misalignment at t is δε(t) = δe + D(t)·δτ: ε0 and the drift are states because they
 map the Δv; the attitude itself is not a state. ``classical_no_misalignment`` drops δe only
 (the drift terms stay). Radar rows depend on r, v and the range biases only
-(:func:`estimator.filter._linearize_rows`).
+(:func:`estimator.filter.linearize_rows`).
 
 Attitude output: C_M50_b = exp([δε×])·C_M50_P'(t)·C_P_b(t), covariance M P Mᵀ + C W Cᵀ
 (M picks δe + D(t)·δτ; W the resolver error, body axes; without δe the prior of ε0 is
@@ -56,6 +56,7 @@ from scipy.spatial.transform import Rotation
 from estimator.errors import InputError
 from estimator.estimate import Estimate, StateHistory
 from estimator.gravity import gravitation_m50_scalar, gravity_gradient_m50_scalar
+from estimator.iteration import Problem, iterate
 from estimator.records import StrapdownData
 from estimator.strapdown import N_NAV, N_TERMS, Nominal
 
@@ -174,9 +175,11 @@ def _mechanize_kernel(t, V, f, same, r0, v0, C0, T, Cg, degree, r_out, v_out, a_
 @dataclass
 class ClassicalNominal(Nominal):
     """:class:`estimator.strapdown.Nominal` (q = C_M50_P', the estimated actual platform)
-    plus eps_drift (N, 3): the drift angle ε_d(t) of the platform since t0, M50 axes."""
+    plus eps_drift (N, 3): the drift angle ε_d(t) of the platform since t0, M50 axes, and
+    D (N, 3, 9): :func:`drift_sensitivity` (set by the estimator)."""
 
     eps_drift: np.ndarray = None
+    D: np.ndarray = None
 
 
 def mechanize(inputs: ClassicalInputs, r0, v0, R0: Rotation, terms, frames,
@@ -278,10 +281,10 @@ def _transition_kernel(t, r, a, f, D, C0, epochs, Cg, degree, max_step, Phi_nn, 
 def transition(nominal: ClassicalNominal, C0: np.ndarray, epoch_index, frames, *,
                max_step_s: float = 0.1, gravity_degree: int = 2):
     """Φ from epoch e−1 to e: ``Phi_nn`` (E, 9, 9) on [δr, δv, δe], ``Phi_ne`` (E, 9, 15) on
-    the error terms; F of the module docstring averaged over sub-steps of at most
+    the error terms (D(t): ``nominal.D``, else :func:`drift_sensitivity`); F of the module docstring averaged over sub-steps of at most
     ``max_step_s`` ending on samples, A = I + FΔ + F²Δ²/2 + F³Δ³/6 per sub-step."""
     idx = np.ascontiguousarray(epoch_index, dtype=np.int64)
-    D = np.ascontiguousarray(drift_sensitivity(nominal, C0))
+    D = np.ascontiguousarray(nominal.D if nominal.D is not None else drift_sensitivity(nominal, C0))
     E = len(idx)
     Phi_nn = np.empty((E, N_NAV, N_NAV))
     Phi_ne = np.empty((E, N_NAV, N_TERMS))
@@ -290,7 +293,7 @@ def transition(nominal: ClassicalNominal, C0: np.ndarray, epoch_index, frames, *
                        D, np.ascontiguousarray(C0), idx,
                        np.ascontiguousarray(frames.C_m50_jsb.as_matrix()), int(gravity_degree),
                        float(max_step_s), Phi_nn, Phi_ne)
-    return Phi_nn, Phi_ne, D
+    return Phi_nn, Phi_ne
 
 
 # ------------------------------------------------------------------ output
@@ -324,7 +327,7 @@ def attitude_history(nominal: ClassicalNominal, inputs: ClassicalInputs, D: np.n
 
 
 def estimate(strapdown: StrapdownData, tracking, initial, frames, options) -> Estimate:
-    """The classical BET (module docstring) on the generic machinery of
+    """The classical BET (module docstring; :func:`estimator.bet.estimate` dispatches) on the generic machinery of
     :mod:`estimator.filter`: the same epochs, rows, gating, forward filter (filterpy),
     RTS smoother and iteration; its own inputs, nominal, Φ and attitude."""
     from estimator import filter as flt
@@ -343,28 +346,43 @@ def estimate(strapdown: StrapdownData, tracking, initial, frames, options) -> Es
                              np.zeros((1, N_TERMS)), np.zeros(layout.n_stations))
 
     def nominal_at(point, previous):
-        return mechanize(inputs, point.r0, point.v0, point.R0, point.terms[0], frames, options.gravity_degree)
+        nominal = mechanize(inputs, point.r0, point.v0, point.R0, point.terms[0], frames, options.gravity_degree)
+        nominal.D = drift_sensitivity(nominal, point.R0.as_matrix())
+        return nominal
 
-    def linearize(nominal, point):
-        Phi_nn, Phi_ne, D = transition(nominal, point.R0.as_matrix(), epoch_index, frames,
-                                       max_step_s=options.transition_step_s,
-                                       gravity_degree=options.gravity_degree)
-        return flt._full_transitions(Phi_nn, Phi_ne, layout), D
-
-    def rows_at(nominal, point):
-        return flt._linearize_rows(nominal, setup.j, setup.dt_row, setup.kinds, setup.stations, setup.z,
+    def residuals(nominal, point):
+        return flt.linearize_rows(nominal, setup.j, setup.dt_row, setup.kinds, setup.stations, setup.z,
                                    point.bias, geometry, frames, layout)
 
-    sol = flt.iterate(prior, nominal_at, linearize, rows_at, flt.prior_covariance(options, layout),
-                      flt._process_noise(inputs.t[epoch_index], layout, options), setup.sigma,
-                      setup.row_epoch, layout, options)
-    return _result(options, layout, inputs, strapdown, epoch_index, sol, unit, sol.residuals(setup))
+    def linearize(nominal, point):
+        Phi_nn, Phi_ne = transition(nominal, point.R0.as_matrix(), epoch_index, frames,
+                                    max_step_s=options.transition_step_s, gravity_degree=options.gravity_degree)
+        return (flt._full_transitions(Phi_nn, Phi_ne, layout), *residuals(nominal, point))
+
+    def prior_offset(point):
+        full0 = np.concatenate([prior.r0 - point.r0, prior.v0 - point.v0, (prior.R0 * point.R0.inv()).as_rotvec(),
+                                -point.terms.ravel(), -point.bias])
+        return full0[layout.full_index]
+
+    def moved(point, dx):
+        full = np.zeros(layout.full_n)
+        full[layout.full_index] = dx
+        return point.moved(full, layout)
+
+    problem = Problem(start=prior, nominal_at=nominal_at, linearize=linearize,
+                          residuals=lambda nominal, point: residuals(nominal, point)[0],
+                          prior_offset=prior_offset, moved=moved)
+    sol = iterate(problem, flt.prior_covariance(options, layout),
+                  flt._process_noise(inputs.t[epoch_index], layout, options), setup.sigma,
+                  setup.row_epoch, options, [layout.position(i) for i in range(3)])
+    return _result(options, layout, inputs, strapdown, epoch_index, sol, unit, setup.residuals(sol))
 
 
 def _result(options, layout, inputs, strapdown, epoch_index, sol, unit, residuals):
     """States on the epochs: nominal ⊕ filtered / smoothed corrections, with covariances."""
     from estimator import filter as flt
-    nominal, D = sol.state, sol.aux
+    nominal = sol.state
+    D = nominal.D
     with_eps = options.formulation != "classical_no_misalignment"
     full_n = layout.full_n
     idx = layout.full_index

@@ -17,12 +17,10 @@ Classical Inertial Formulation"):
   strapdown body rates, velocity from C_M50_b·f_b; the initial attitude is the nominal
   REFSMMAT times the resolver attitude at t0, so its error is the platform misalignment
   ε0, which δθ solves from tracking;
-* ``classical`` and ``classical_no_misalignment`` — their own code path,
-  :mod:`estimator.classical` (the platform's labelled Δv drive the translation, the
-  attitude is the gimbal attitude corrected by ε); they share with the hybrid only the
-  generic machinery here: :func:`measurement_setup`, :func:`build_layout`,
-  :func:`prior_covariance`, :func:`iterate` (forward filter, RTS smoother, damped
-  Gauss–Newton), the radar rows and the process noise of the platform's instruments.
+* ``classical``, ``classical_no_misalignment`` — their own code path,
+  :mod:`estimator.classical`; shared with the hybrid: :func:`measurement_setup`,
+  :func:`build_layout`, :func:`prior_covariance`, the radar rows, the instruments' noise
+  and :func:`estimator.iteration.iterate`.
 
 Noise model (what the scenario states, nothing inflated): accelerometer noise as a
 velocity random walk; the 1-count velocity quantization as a white, non-accumulating
@@ -32,8 +30,9 @@ adds to the range-rate noise; the resolver errors as a white attitude error on t
 preprocessor's noise gain; optional angle random walk. The white terms are added to the
 reported covariance.
 
-Iteration: damped Gauss–Newton on the MAP cost (prior + measurement terms,
-:func:`map_cost`): each smoothed correction is applied with the largest step length that
+Iteration (:mod:`estimator.iteration`, generic; this module builds the hybrid's nominal,
+Φ, Q, H and R for it): damped Gauss–Newton on the MAP cost (prior + measurement terms,
+:func:`estimator.iteration.map_cost`): each smoothed correction is applied with the largest step length that
 does not increase the cost; an unconverged result is the last nominal plus its own
 correction (each correction carried once). ``history`` holds the cost per iteration.
 """
@@ -46,7 +45,6 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 from scipy.spatial.transform import Rotation
 
@@ -56,6 +54,7 @@ from estimator.estimate import Estimate, Residuals, StateHistory
 from estimator.frames import EarthFrames
 from estimator.gimbals import resolver_attitude_covariance
 from estimator.gravity import gravitation_m50
+from estimator.iteration import Problem, iterate
 from estimator.records import InitialState, StrapdownData, Tracking
 from estimator.strapdown import N_NAV, ErrorTerms, integrate, transition
 
@@ -131,9 +130,6 @@ class EstimatorOptions(BaseModel):
     acip_sample_rate_hz: float | None = Field(None, gt=0.0)
     acip_modes: list[dict] | None = Field(None, description="structural modes: frequency_hz, "
                                           "damping_ratio, rate_rms_dps (3), accel_rms_mg (3)")
-    line_search: bool = Field(True, description="damp each Gauss–Newton step by the MAP cost of the "
-                              "noise-free nominal; false: full steps (when process noise moves the "
-                              "trajectory far from any noise-free nominal, as on ACIP data)")
     gate_sigma: float = Field(5.0, gt=0.0, description="reject a measurement beyond this many σ of its innovation")
     gate_arm_position_sigma_m: float = Field(100.0, gt=0.0, description="gating starts once the "
                                              "position σ (largest axis) is below this")
@@ -277,6 +273,9 @@ class FormulationInputs:
 def formulation_inputs(strapdown: StrapdownData, formulation: str = "hybrid") -> FormulationInputs:
     """Hybrid: body data, q0 = C_M50_P(REFSMMAT)·C_P_b(t0) (the classical formulation's
     inputs: :func:`estimator.classical.classical_inputs`)."""
+    if formulation != "hybrid":
+        raise InputError(f"formulation_inputs: {formulation!r} — the classical inputs are "
+                         f"estimator.classical.classical_inputs")
     if strapdown.q_platform_body is None or strapdown.C_platform_m50 is None:
         raise InputError("strapdown: q_platform_body and C_platform_m50 are required "
                          "(re-run the preprocessor: bet preprocess writes them)")
@@ -289,11 +288,19 @@ def formulation_inputs(strapdown: StrapdownData, formulation: str = "hybrid") ->
                              R_m50_P * R_P_b0)
 
 
-def _check_inputs(strapdown: StrapdownData, tracking: Tracking, initial: InitialState):
+def check_inputs(strapdown: StrapdownData, tracking: Tracking, initial: InitialState):
     from estimator.records import check_time_series
     check_time_series("strapdown", strapdown, ("w_body", "f_body"))
     if strapdown.q_platform_body is not None:
         check_time_series("strapdown", strapdown, ("q_platform_body",))
+    check_tracking(tracking)
+    if abs(initial.t - strapdown.t[0]) > 1e-6:
+        raise InputError(f"initial_state: t = {initial.t:.6f} s is not the first strapdown time "
+                         f"{strapdown.t[0]:.6f} s")
+
+
+def check_tracking(tracking: Tracking) -> None:
+    """Tracking rows the estimator can use: some, finite, σ > 0, every station listed."""
     if tracking is None or len(tracking.t) == 0:
         raise InputError("tracking: no measurements (the estimator needs /tracking)")
     for name in ("t", "value", "sigma"):
@@ -312,27 +319,21 @@ def _check_inputs(strapdown: StrapdownData, tracking: Tracking, initial: Initial
         i = int(np.flatnonzero(bad)[0])
         raise InputError(f"tracking: station {st[i]} at row {i} is not in /tracking/stations "
                          f"({n_st} stations)")
-    if abs(initial.t - strapdown.t[0]) > 1e-6:
-        raise InputError(f"initial_state: t = {initial.t:.6f} s is not the first strapdown time "
-                         f"{strapdown.t[0]:.6f} s")
 
 
 # ------------------------------------------------------------------------- the estimator
 
 def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState,
-             frames: EarthFrames, options: EstimatorOptions | None = None, acip=None) -> Estimate:
-    """The BET of one formulation from equivalent strapdown data and tracking (module
-    docstring); with ``dynamic_data: acip`` from the ``acip`` record (:mod:`estimator.acip_bet`)."""
+             frames: EarthFrames, options: EstimatorOptions | None = None) -> Estimate:
+    """The hybrid BET from equivalent strapdown data and tracking (module docstring; any
+    formulation: :func:`estimator.bet.estimate`)."""
     options = (options or EstimatorOptions()).resolve()
-    _check_inputs(strapdown, tracking, initial)
-    if options.dynamic_data == "acip":
-        from estimator import acip_bet
-        return acip_bet.estimate(strapdown, acip, tracking, initial, frames, options)
+    check_inputs(strapdown, tracking, initial)
     if options.formulation != "hybrid":
-        from estimator import classical
-        return classical.estimate(strapdown, tracking, initial, frames, options)
+        raise InputError(f"estimate.formulation: {options.formulation} is estimator.classical's "
+                         f"(estimator.bet.estimate dispatches)")
     t = np.asarray(strapdown.t, float)
-    inputs = formulation_inputs(strapdown, options.formulation)
+    inputs = formulation_inputs(strapdown)
     geometry = meas.StationGeometry.from_stations(tracking.stations)
 
     setup = measurement_setup(strapdown, tracking, options)
@@ -360,6 +361,7 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     # platform orientation in M50 implied by the initial attitude (fixed relation to q0)
     R_x0_P = (inputs.q0_prior.inv() * Rotation.from_matrix(np.asarray(strapdown.C_platform_m50).T))
     P0 = prior_covariance(options, layout)
+
     Qs = _process_noise(t[epoch_index], layout, options)      # the same every iteration
     R_P_b = Rotation.from_quat(strapdown.q_platform_body[first], scalar_first=True)
     if unit_index is None:
@@ -368,14 +370,15 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     def nominal_at(point: InitialPoint, previous):
         """The nominal integrated from ``point`` and the platform of each unit in M50."""
         C_mp = (point.R0 * R_x0_P).as_matrix()
-        if previous is None and U > 1:                 # the attitude where later units take over
-            previous = integrate(t, inputs.w_x, inputs.f_x, point.r0, point.v0,
-                                 point.R0.as_quat(scalar_first=True), frames,
-                                 gravity_degree=options.gravity_degree)
+        prev = None if previous is None else previous[0]
+        if prev is None and U > 1:                     # the attitude where later units take over
+            prev = integrate(t, inputs.w_x, inputs.f_x, point.r0, point.v0,
+                             point.R0.as_quat(scalar_first=True), frames,
+                             gravity_degree=options.gravity_degree)
         # each later unit's platform in M50: the body attitude where it takes over times its
         # resolver attitude there (from the previous nominal; the terms are small, so an
         # arcminute here is immaterial)
-        C_mps = np.stack([C_mp] + [(Rotation.from_quat(previous.q[j_u], scalar_first=True) * R_P_b[u].inv())
+        C_mps = np.stack([C_mp] + [(Rotation.from_quat(prev.q[j_u], scalar_first=True) * R_P_b[u].inv())
                                    .as_matrix() for u, j_u in enumerate(first) if u > 0])
         nom = integrate(t, inputs.w_x, inputs.f_x, point.r0, point.v0, point.R0.as_quat(scalar_first=True),
                         frames, C_m50_platform=C_mps, terms=[ErrorTerms.from_vector(x) for x in point.terms],
@@ -386,25 +389,39 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
         nom, C_mps = state
         Phi_nn, Phi_ne = transition(nom, C_mps, epoch_index, frames, max_step_s=options.transition_step_s,
                                     gravity_degree=options.gravity_degree, unit_index=unit_index)
-        return _full_transitions(Phi_nn, Phi_ne, layout), None
+        y, H = linearize_rows(nom, j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout)
+        return _full_transitions(Phi_nn, Phi_ne, layout), y, H
 
-    def rows_at(state, point: InitialPoint):
-        return _linearize_rows(state[0], j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout)
+    def prior_offset(point: InitialPoint) -> np.ndarray:
+        """Prior mean − ``point`` in error-state coordinates (active states)."""
+        full0 = np.concatenate([r_prior - point.r0, v_prior - point.v0, (R_prior * point.R0.inv()).as_rotvec(),
+                                -point.terms.ravel(), -point.bias])
+        return full0[layout.full_index]
 
-    prior = InitialPoint(r_prior.copy(), v_prior.copy(), R_prior, np.zeros((U, 15)), np.zeros(layout.n_stations))
-    sol = iterate(prior, lambda p, previous: nominal_at(p, previous and previous[0]), linearize, rows_at,
-                  P0, Qs, sigma, row_epoch, layout, options)
-    (nominal, C_mps), point = sol.state, sol.point
-    residuals = sol.residuals(setup)
-    C_unit = list(C_mps)
-    return _result(options, layout, nominal, inputs, epoch_index, sol.Xs, sol.Ps, sol.xs, sol.Pss, point.terms,
-                   point.bias, C_unit, strapdown, residuals, sol.iterations, sol.converged, sol.history, dominant)
+    def residuals_at(state, point: InitialPoint) -> np.ndarray:
+        return linearize_rows(state[0], j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout)[0]
+
+    def moved(point: InitialPoint, dx: np.ndarray) -> InitialPoint:
+        full = np.zeros(layout.full_n)
+        full[layout.full_index] = dx
+        return point.moved(full, layout)
+
+    start = InitialPoint(r_prior.copy(), v_prior.copy(), R_prior, np.zeros((U, 15)), np.zeros(layout.n_stations))
+    problem = Problem(start=start, nominal_at=nominal_at, linearize=linearize, residuals=residuals_at,
+                      prior_offset=prior_offset, moved=moved)
+    out = iterate(problem, P0, Qs, sigma, row_epoch, options, [layout.position(i) for i in range(3)])
+    residuals = setup.residuals(out)
+    nominal, C_mps = out.state
+    return _result(options, layout, nominal, inputs, epoch_index, out.Xs, out.Ps, out.xs, out.Pss,
+                   out.point.terms, out.point.bias, list(C_mps), strapdown, residuals, out.iterations,
+                   out.converged, out.history, dominant)
 
 
 @dataclass
 class MeasurementSetup:
-    """The tracking rows inside the data span (time-sorted) and the filter epochs: row r
-    is tied to its nearest sample j[r] (epoch row_epoch[r]), dt_row = t_row − t[j]."""
+    """The tracking rows inside the data span (time-sorted) and the filter epochs, shared by
+    every formulation: row r is tied to its nearest sample j[r] (epoch row_epoch[r]),
+    dt_row = t_row − t[j]."""
 
     t_rows: np.ndarray
     j: np.ndarray
@@ -416,13 +433,17 @@ class MeasurementSetup:
     sigma: np.ndarray
     dt_row: np.ndarray
 
+    def residuals(self, out) -> Residuals:
+        """The rows with the last iteration's innovations (an IterationResult ``out``)."""
+        return Residuals(t=self.t_rows, station=self.stations, kind=self.kinds, value=self.z, sigma=self.sigma,
+                         innovation=out.innovation, nis=out.nis, postfit=out.postfit, accepted=out.accepted,
+                         reason=out.reason)
+
 
 def measurement_setup(strapdown: StrapdownData, tracking: Tracking, options: EstimatorOptions) -> MeasurementSetup:
-    """Rows and epochs shared by every formulation: each row inside the data span tied to
-    its nearest sample (an epoch), the epoch grid at ``epoch_rate_hz``, the first and last
-    sample; the σ the filter uses (:func:`measurement_sigma`)."""
+    """Each row inside the data span tied to its nearest sample (an epoch); epochs on the
+    ``epoch_rate_hz`` grid, the first and last sample; the σ the filter uses."""
     t = np.asarray(strapdown.t, float)
-    t_m = np.asarray(tracking.t, float)
     t_m = np.asarray(tracking.t, float)
     inside = (t_m >= t[0]) & (t_m <= t[-1])
     if not inside.any():
@@ -458,104 +479,12 @@ def prior_covariance(options: EstimatorOptions, layout: StateLayout) -> np.ndarr
     return np.diag(full[layout.full_index])
 
 
-@dataclass
-class Solution:
-    """What :func:`iterate` returns: the final point and its nominal ``state`` (what
-    ``nominal_at`` returned) with ``aux`` (what ``linearize`` returned besides Φ), the
-    forward (Xs, Ps) and smoothed (xs, Pss) corrections, the rows' innovations, NIS,
-    post-fit residuals, acceptance and reasons, and the iteration history."""
-
-    point: "InitialPoint"
-    state: object
-    aux: object
-    Xs: np.ndarray
-    Ps: np.ndarray
-    xs: np.ndarray
-    Pss: np.ndarray
-    innov: np.ndarray
-    nis: np.ndarray
-    postfit: np.ndarray
-    accepted: np.ndarray
-    reason: np.ndarray
-    iterations: int
-    converged: bool
-    history: list
-
-    def residuals(self, setup: MeasurementSetup) -> Residuals:
-        return Residuals(t=setup.t_rows, station=setup.stations, kind=setup.kinds, value=setup.z,
-                         sigma=setup.sigma, innovation=self.innov, nis=self.nis, postfit=self.postfit,
-                         accepted=self.accepted, reason=self.reason)
-
-
-def iterate(prior: "InitialPoint", nominal_at, linearize, rows_at, P0, Qs, sigma, row_epoch,
-            layout: StateLayout, options: EstimatorOptions) -> Solution:
-    """The iterated filter–smoother every formulation uses (DESIGN.md, "Estimator
-    formulations"): along the nominal ``nominal_at(point, previous)``, Φ from
-    ``linearize(nominal, point)`` → (Fs, aux) and the rows from ``rows_at(nominal, point)``
-    → (y, H); filterpy's forward filter and RTS smoother; the smoothed correction at t0
-    moves the point by a damped Gauss–Newton step; until it is below ``convergence_sigma``
-    of its σ. The iteration starts at ``prior``, which keeps its mean (MAP Gauss–Newton)."""
-    def prior_offset(point: InitialPoint) -> np.ndarray:
-        """Prior mean − ``point`` in error-state coordinates (active states)."""
-        full0 = np.concatenate([prior.r0 - point.r0, prior.v0 - point.v0, (prior.R0 * point.R0.inv()).as_rotvec(),
-                                prior.terms.ravel() - point.terms.ravel(), prior.bias - point.bias])
-        return full0[layout.full_index]
-
-    point = prior
-    history: list[dict] = []
-    postfit_reject = np.zeros(len(sigma), bool)
-    converged = False
-    P0_diag = np.diag(P0) if np.count_nonzero(P0 - np.diag(np.diag(P0))) == 0 else P0
-    nominal = nominal_at(point, None)
-    for iteration in range(1, options.max_iterations + 1):
-        Fs, aux = linearize(nominal, point)
-        y_pre, H = rows_at(nominal, point)
-        x0 = prior_offset(point)
-        forward = _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options,
-                           layout)
-        kf, Xs, Ps, innov, nis, accepted, reason = forward
-        xs, Pss, _, _ = kf.rts_smoother(Xs, Ps, Fs, Qs)
-        dx0 = xs[0, :, 0]
-        ratio = float(np.max(np.abs(dx0) / np.sqrt(np.diag(Pss[0]))))
-        postfit = y_pre - np.einsum("ri,ri->r", H, xs[row_epoch, :, 0])
-        in_cost = ~postfit_reject          # every row this iteration offers (gated ones too)
-        cost = map_cost(x0, P0_diag, y_pre, sigma, in_cost)
-        step = {"iteration": iteration, "cost": cost, "max_correction_sigma": ratio,
-                "rows_in_cost": int(in_cost.sum())}
-        history.append(step)
-        if ratio < options.convergence_sigma:
-            converged = True
-            break
-        if iteration == options.max_iterations:
-            break        # unconverged: the result is this nominal ⊕ this correction (applied once)
-        # damped Gauss–Newton: the largest step α·dx0 (α = 1, ½, ¼ …) that does not increase
-        # the MAP cost on the same rows; the nominal is re-integrated there and re-linearized
-        full = np.zeros(layout.full_n)
-        full[layout.full_index] = dx0
-        for alpha in (LINE_SEARCH_STEPS if options.line_search else (1.0,)):
-            trial = point.moved(alpha * full, layout)
-            if not options.line_search:      # full steps (the cost of a noise-free nominal is no guide)
-                trial_nominal, trial_cost = nominal_at(trial, nominal), float("nan")
-                break
-            trial_nominal = nominal_at(trial, nominal)
-            trial_cost = map_cost(prior_offset(trial), P0_diag, rows_at(trial_nominal, trial)[0],
-                                  sigma, in_cost)
-            if trial_cost <= cost:
-                break
-        else:
-            step["step"] = 0.0
-            break        # no step lowers the cost: stop (not converged) rather than climb
-        step["step"] = alpha
-        step["cost_after_step"] = trial_cost
-        point, nominal = trial, trial_nominal
-        postfit_reject = np.abs(postfit) > options.gate_sigma * sigma
-        postfit_reject &= accepted | (reason == "post-fit")
-    return Solution(point, nominal, aux, Xs, Ps, xs, Pss, innov, nis, postfit, accepted, reason,
-                    iteration, converged, history)
-
-
-LINE_SEARCH_STEPS = (1.0, 0.5, 0.25, 0.125, 0.0625, 0.03125)
-"""Step lengths tried, in order, for the damped Gauss–Newton update."""
+def misalignment_estimate(R_m50_P_est: Rotation, P_m50: np.ndarray, C_pm_nominal: np.ndarray):
+    """ε0 and its 1σ in nominal-platform axes (C_M50_P' = exp([ε×])·C_M50_P) from the
+    estimated platform C_M50_P' and the covariance (M50 axes) of its correction."""
+    eps_m50 = (R_m50_P_est * Rotation.from_matrix(C_pm_nominal)).as_rotvec()
+    return (C_pm_nominal @ eps_m50,
+            np.sqrt(np.abs(np.diag(C_pm_nominal @ P_m50 @ C_pm_nominal.T))))
 
 
 @dataclass(frozen=True)
@@ -575,17 +504,6 @@ class InitialPoint:
         return InitialPoint(self.r0 + full[0:3], self.v0 + full[3:6], Rotation.from_rotvec(full[6:9]) * self.R0,
                             self.terms + full[N_NAV:layout.bias_offset].reshape(U, -1),
                             self.bias + full[layout.bias_offset:])
-
-
-def map_cost(prior_offset: np.ndarray, prior_variance: np.ndarray, residuals: np.ndarray,
-             sigma: np.ndarray, rows: np.ndarray) -> float:
-    """MAP cost of a nominal (no process noise along it): Σ (x̂⁻ − x)²/σ₀² over the active
-    states (P0 is diagonal) + Σ (z − h(x))²/σ² over ``rows`` — what each damped
-    Gauss–Newton step must not increase (Bell 1994, the iterated Kalman smoother as
-    Gauss–Newton; the step length by backtracking, Nocedal & Wright §3.1)."""
-    prior = (np.sum(prior_offset ** 2 / prior_variance) if prior_variance.ndim == 1 else
-             prior_offset @ np.linalg.solve(prior_variance, prior_offset))     # a full P0
-    return float(prior + np.sum((residuals[rows] / sigma[rows]) ** 2))
 
 
 def attitude_noise_body(strapdown: StrapdownData, index: np.ndarray, options: EstimatorOptions) -> np.ndarray:
@@ -645,7 +563,7 @@ def _process_noise(t_epoch: np.ndarray, layout: StateLayout, options: EstimatorO
     return Q
 
 
-def _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames, layout):
+def linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames, layout):
     """Pre-fit residuals y = z − h(nominal) − b̂ and H rows (R, n) on the active states.
 
     The nominal is carried from its sample to the exact measurement time by a 2nd-order
@@ -667,74 +585,6 @@ def _linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, fram
     rows = np.flatnonzero(is_range)
     H[rows, layout.bias_offset + stations[rows]] = 1.0
     return y, np.ascontiguousarray(H[:, layout.full_index])
-
-
-def _forward(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options, layout, inputs=None):
-    """filterpy forward pass, one scalar update per measurement row, NIS gating; ``inputs``
-    (E, n): a known input u_e added in each prediction (x = Φx + u, filterpy's B = I)."""
-    n = len(x0)
-    kf = KalmanFilter(dim_x=n, dim_z=1)
-    if inputs is not None:
-        kf.B = np.eye(n)
-    kf.inv = _inv_1x1          # scalar updates: S is 1×1 (np.linalg.inv costs ~10 µs a call)
-    kf.x = x0.reshape(n, 1).copy()
-    kf.P = P0.copy()
-    E = len(Fs)
-    Xs = np.zeros((E, n, 1))
-    Ps = np.zeros((E, n, n))
-    R = len(y_pre)
-    innov = np.full(R, np.nan)
-    nis = np.full(R, np.nan)
-    accepted = np.zeros(R, bool)
-    reason = np.full(R, "", dtype=object)
-    pos = [layout.position(i) for i in range(3)]
-    armed = False
-    gate2 = options.gate_sigma ** 2
-    arm2 = options.gate_arm_position_sigma_m ** 2
-    starts = np.searchsorted(row_epoch, np.arange(E + 1)).tolist()
-    # per-row Python scalars and views, made once; F, Q and R are handed to filterpy as
-    # its attributes (predict/update use them when not passed: the same arrays, less checking)
-    R2 = (sigma ** 2).reshape(R, 1, 1)
-    r2 = (sigma ** 2).tolist()
-    ys = y_pre.tolist()
-    skip = postfit_reject.tolist()
-    Hr = [H[r:r + 1] for r in range(R)]
-    dot = np.dot
-    for e in range(E):
-        if e > 0:
-            kf.F = Fs[e]
-            kf.Q = Qs[e]
-            kf.predict(u=None if inputs is None else inputs[e][:, None])
-        for r in range(starts[e], starts[e + 1]):
-            h = Hr[r]
-            P = kf.P
-            s = dot(h, dot(P, h.T)).item() + r2[r]
-            nu = ys[r] - dot(h, kf.x).item()
-            innov[r] = nu
-            q = nu * nu / s
-            nis[r] = q
-            if not armed:
-                armed = max(P[p, p] for p in pos) < arm2
-            if skip[r]:
-                reason[r] = "post-fit"
-                continue
-            if armed and q > gate2:
-                reason[r] = "gate"
-                continue
-            kf.R = R2[r]
-            kf.update(ys[r], H=h)
-            P = kf.P + kf.P.T           # symmetrize: 0.5·(P + Pᵀ), one temporary
-            P *= 0.5
-            kf.P = P
-            accepted[r] = True
-        Xs[e] = kf.x
-        Ps[e] = kf.P
-    return kf, Xs, Ps, innov, nis, accepted, reason.astype(str)
-
-
-def _inv_1x1(S: np.ndarray) -> np.ndarray:
-    """Inverse of a 1×1 innovation covariance (``KalmanFilter.inv`` for scalar updates)."""
-    return 1.0 / S
 
 
 def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, terms, bias, C_unit,
@@ -791,21 +641,14 @@ def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, term
                     history=history, options_json=json.dumps(options.model_dump(mode="json")))
 
 
-def misalignment_estimate(R_m50_P_est: Rotation, P_m50: np.ndarray, C_pm_nominal: np.ndarray):
-    """ε0 and its 1σ in nominal-platform axes (C_M50_P' = exp([ε×])·C_M50_P) from the
-    estimated platform C_M50_P' and the covariance (M50 axes) of its correction."""
-    eps_m50 = (R_m50_P_est * Rotation.from_matrix(C_pm_nominal)).as_rotvec()
-    return (C_pm_nominal @ eps_m50,
-            np.sqrt(np.abs(np.diag(C_pm_nominal @ P_m50 @ C_pm_nominal.T))))
-
-
 # ------------------------------------------------------------------------- files
 
 def read_inputs(path, tracking_path=None):
     """Everything :func:`estimate` needs from result or flight files.
 
     ``path`` holds ``/strapdown`` (or ``/imu/N``, then preprocessed with the default
-    options), ``/initial_state`` and the root attribute ``epoch_utc`` (``dut1_s``
+    options), optionally ``/initial_state`` (None when absent: see
+    :mod:`estimator.initial_state`) and the root attribute ``epoch_utc`` (``dut1_s``
     optional); ``/tracking`` comes from ``tracking_path`` if given, else from ``path``.
     Returns (strapdown, tracking, initial, frames)."""
     from estimator.h5store import open_h5
@@ -822,7 +665,7 @@ def read_inputs(path, tracking_path=None):
             strapdown = preprocess([PlatformData.from_h5(f, u) for u in PlatformData.units_in(f)]).strapdown
         else:
             raise InputError(f"{path}: no /strapdown and no /imu/N groups")
-        initial = InitialState.from_h5(f)
+        initial = InitialState.from_h5(f) if "initial_state" in f else None
         if tracking_path is None:
             tracking = Tracking.from_h5(f)
     if tracking_path is not None:

@@ -66,7 +66,8 @@ def main(argv: list[str] | None = None) -> int:
             with contextlib.suppress(ValueError):    # not in the main thread: leave it
                 signal.signal(sig, _terminate)
                 previous[sig] = current
-    source = getattr(args, "sensors", None) or getattr(args, "file", None) or getattr(args, "results", None)
+    source = (getattr(args, "sensors", None) or getattr(args, "file", None) or getattr(args, "results", None)
+              or getattr(args, "manifest", None))
     h5store.interrupted = False
     try:
         lines: list[str] = []
@@ -82,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
         message = str(exc)
         source = getattr(args, "scenario", None)
         named = [str(getattr(args, a)) for a in ("scenario", "truth", "sensors", "file", "tracking",
-                                                  "results", "output", "outdir") if getattr(args, a, None)]
+                                                  "initial_state", "manifest", "results", "output", "outdir")
+                 if getattr(args, a, None)]
         if source is not None and not any(message.startswith(n) for n in named):
             message = f"{source}: {message}"
         print(f"bet: error: {' '.join(message.split())}", file=sys.stderr)

@@ -61,8 +61,8 @@ def test_labelled_velocity_integrates_back_to_the_truth(sts1):
     rr = np.linalg.norm(raw.r - truth.r_m50, axis=1)
     print(f"\nclassical mechanization, terms removed: max |Δr| {dr.max():.2e} m, |Δv| {dv.max():.2e} m/s, "
           f"platform attitude {dth.max():.2e} rad; at face value {rr.max() / 1e3:.0f} km")
-    # measured < 5e-4 m, 6e-6 m/s, 8.5e-15 rad (the trapezoid accumulator at 120 Hz)
-    assert dr.max() <= 1e-3 and dv.max() <= 1.2e-5 and dth.max() <= 2e-14
+    # measured 3.4e-4 m, 6.4e-6 m/s, 8.5e-15 rad (the trapezoid accumulator at 120 Hz)
+    assert dr.max() <= 7e-4 and dv.max() <= 1.2e-5 and dth.max() <= 2e-14
     assert rr.max() > 100e3         # measured 243 km
 
 
@@ -83,7 +83,8 @@ def test_transition_matches_finite_differences_of_mechanize(sts1):
         return n.r[epochs], n.v[epochs], Rotation.from_quat(n.q[epochs], scalar_first=True)
 
     nom = mechanize(inputs, r0, v0, C_mp_actual, x_est, frames)
-    Phi_nn, Phi_ne, D = transition(nom, C_mp_actual.as_matrix(), epochs, frames)
+    Phi_nn, Phi_ne = transition(nom, C_mp_actual.as_matrix(), epochs, frames)
+    D = drift_sensitivity(nom, C_mp_actual.as_matrix())
     cum_nn, cum_ne = np.empty_like(Phi_nn), np.empty_like(Phi_ne)
     cum_nn[0], cum_ne[0] = Phi_nn[0], Phi_ne[0]
     for e in range(1, len(epochs)):
@@ -94,7 +95,6 @@ def test_transition_matches_finite_differences_of_mechanize(sts1):
     # attitude is not a state)
     Phi[:, 6:9, N_NAV + 0:N_NAV + 3] = D[epochs][:, :, 0:3]
     Phi[:, 6:9, N_NAV + 9:N_NAV + 15] = D[epochs][:, :, 3:9]
-    assert np.allclose(drift_sensitivity(nom, C_mp_actual.as_matrix())[epochs], D[epochs])
     steps = [10.0] * 3 + [1e-2] * 3 + [1e-5] * 3 + [1e-7] * 3 + [1e-4] * 3 + [1e-4] * 3 + [1e-8] * 3 + [1e-9] * 3
     names = ([f"r{i}" for i in "xyz"] + [f"v{i}" for i in "xyz"] + [f"ε{i}" for i in "xyz"]
              + [f"{n}{i}" for n in ("d0", "b", "k", "k1", "k2") for i in "xyz"])

@@ -13,11 +13,13 @@ def handle(args) -> int:
     import time
 
     import h5py
-    from estimator.filter import estimate, options_from, read_inputs
+    from estimator.bet import estimate
+    from estimator.filter import options_from, read_inputs
     from estimator.h5store import atomic_h5, open_h5
+    from estimator.initial_state import choose, summary_line
     source = args.file
     output = args.output or source.with_name(source.stem + ".bet.h5")
-    checked_output(output, source, args.tracking)
+    checked_output(output, source, args.tracking, args.initial_state)
     fields = {"formulation": args.formulation} if args.formulation else {}
     if args.dynamic_data:
         fields["dynamic_data"] = args.dynamic_data
@@ -34,16 +36,23 @@ def handle(args) -> int:
             acip = AcipData.from_h5(f)
     start = time.perf_counter()
     try:
+        initial, options, initial_record = choose(strapdown, tracking, frames, options, initial,
+                                                  args.initial_state, args.fit_window)
+        fitted = time.perf_counter()
         est = estimate(strapdown, tracking, initial, frames, options, acip=acip)
     except InputError as exc:
+        if args.initial_state is not None and str(exc).startswith(str(args.initial_state)):
+            raise
         blame = args.tracking if (args.tracking and str(exc).startswith("tracking")) else source
         raise InputError(f"{blame}: {exc}") from None
-    elapsed = time.perf_counter() - start
+    elapsed = time.perf_counter() - fitted
     from sim.score import residual_counts
     summary = {"file": str(source), "formulation": est.formulation, "dynamic_data": options.dynamic_data,
                "iterations": est.iterations,
-               "converged": est.converged, "timing": {"estimate_s": round(elapsed, 3)},
-               "residuals": residual_counts(est.residuals), "output": str(output)}
+               "converged": est.converged,
+               "timing": {"initial_state_s": round(fitted - start, 3), "estimate_s": round(elapsed, 3)},
+               "residuals": residual_counts(est.residuals), "initial_state": initial_record,
+               "output": str(output)}
     with open_h5(source) as f:
         if "truth" in f:
             from sim.score import score_estimate
@@ -64,6 +73,8 @@ def handle(args) -> int:
                 del out["tracking"]
             tracking.to_h5(out)
         est.to_h5(out)
+        out[f"estimate/{est.formulation}"].attrs["initial_state_source"] = initial_record["source"]
+        out[f"estimate/{est.formulation}"].attrs["initial_state_json"] = json.dumps(initial_record)
         out.attrs["estimate_summary_json"] = json.dumps(summary)
     if args.json:
         print(dumps(summary))
@@ -71,6 +82,7 @@ def handle(args) -> int:
         print(f"wrote {output}: /estimate/{est.formulation}, {len(est.t)} epochs, "
               f"{est.iterations} iterations ({'converged' if est.converged else 'NOT converged'}), "
               f"{summary['residuals']['accepted']} of {summary['residuals']['offered']} measurements accepted")
+        print(summary_line(initial_record))
         if "bet" in summary:
             b = summary["bet"]
             print(f"BET vs truth: pos {b['pos_rms_m']:.2f} m, vel {b['vel_rms_mps']:.4f} m/s, "
@@ -80,8 +92,8 @@ def handle(args) -> int:
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("estimate", help="strapdown data + tracking → BET (filter and smoother)")
-    p.add_argument("file", type=Path, help="HDF5 file with /strapdown (or /imu/N), /initial_state, "
-                   "/tracking and the root attribute epoch_utc")
+    p.add_argument("file", type=Path, help="HDF5 file with /strapdown (or /imu/N), /tracking, the "
+                   "root attribute epoch_utc and optionally /initial_state")
     p.add_argument("--tracking", type=Path, help="HDF5 file with /tracking (default: FILE)")
     p.add_argument("-o", "--output", type=Path, default=None,
                    help="output HDF5 file: FILE's groups plus /estimate/<formulation> (default FILE.bet.h5)")
@@ -93,5 +105,10 @@ def register(subparsers) -> None:
                         "body data before the first roll")
     p.add_argument("--formulation", choices=["hybrid", "classical", "classical_no_misalignment"],
                    help="default hybrid")
+    p.add_argument("--initial-state", type=Path, default=None, metavar="FILE",
+                   help="a-priori state, YAML or JSON: t, r_m50, v_m50 [, sigma_position_m, "
+                   "sigma_velocity_mps] (default: FILE's /initial_state, else fitted to the tracking)")
+    p.add_argument("--fit-window", type=float, default=120.0, metavar="S",
+                   help="without an initial state: seconds of the first tracking to fit (default 120)")
     p.add_argument("--json", action="store_true", help="print one JSON summary object on stdout")
     p.set_defaults(func=handle)

@@ -106,8 +106,12 @@ def mc_envelopes_figure(mc: MonteCarloResults):
         ax.grid(True, which="minor", alpha=0.1)
         ratio = lambda key: (stats.get(key) or {}).get(group)  # noqa: E731
         fmt = lambda v: "n/a" if v is None else f"{v:.2f}"  # noqa: E731
+        arc = lambda key, a: ((stats.get(key) or {}).get(a) or {}).get("sigma_ratio", {}).get(group)  # noqa: E731
         ax.text(0.01, 0.04, f"σ-ratio (rms error / rms σ)\nBET {fmt(ratio('sigma_ratio'))}   "
-                f"filter {fmt(ratio('filter_sigma_ratio'))}", transform=ax.transAxes, ha="left",
+                f"filter {fmt(ratio('filter_sigma_ratio'))}\n"
+                f"tracked arc: BET {fmt(arc('arcs', 'tracked'))}   filter {fmt(arc('filter_arcs', 'tracked'))}\n"
+                f"untracked: BET {fmt(arc('arcs', 'untracked'))}   filter {fmt(arc('filter_arcs', 'untracked'))}",
+                transform=ax.transAxes, ha="left",
                 va="bottom", fontsize=9, bbox=dict(boxstyle="round", fc="white", alpha=0.85),
                 gid=f"sigma_ratio:{group}")
     axes[-1].set_xlabel(time_label(mc.epoch_utc))
@@ -128,7 +132,8 @@ def mc_nees_figure(mc: MonteCarloResults):
     Two panels, BET (smoothed) above and filter (forward) below: the average 9-state NEES
     over the N runs per epoch, the two-sided 95 % band χ²(9N)/N shaded between its limits
     (lines with gids ``nees_band_lo:<name>`` / ``nees_band_hi:<name>``), the expected value
-    9 dotted, and the fraction of epochs in band printed. A panel whose NEES spans more
+    9 dotted, and the fraction of epochs in band printed (whole entry, and per arc with each
+    arc's own band). A panel whose NEES spans more
     than two decades uses a log y-axis (the filter's typically, when it diverges).
     """
     stats = mc.statistics
@@ -147,8 +152,11 @@ def mc_nees_figure(mc: MonteCarloResults):
         if len(good) and good.max() > 100.0 * good.min():
             ax.set_yscale("log")
         frac = stats.get(key)
-        frac_text = "n/a" if frac is None else f"{100.0 * frac:.1f} %"
-        ax.text(0.01, 0.96, f"{title}: {frac_text} of {len(nees)} epochs in the band\n"
+        pct = lambda v: "n/a" if v is None else f"{100.0 * v:.1f} %"  # noqa: E731
+        arcs = stats.get("arcs" if name == "bet" else "filter_arcs") or {}
+        per_arc = "; ".join(f"{a} {pct((arcs.get(a) or {}).get('nees_in_band_fraction'))}"
+                            for a in ("tracked", "untracked"))
+        ax.text(0.01, 0.96, f"{title}: {pct(frac)} of {len(nees)} epochs in the band ({per_arc})\n"
                 f"band [{lo:.3g}, {hi:.3g}]", transform=ax.transAxes, ha="left", va="top",
                 fontsize=9, bbox=dict(boxstyle="round", fc="white", alpha=0.85), gid=f"in_band:{name}")
         ax.set_ylabel(f"{title}\naverage NEES (9 states), 1")
