@@ -11,6 +11,8 @@ def handle(args) -> int:
     from sim.runner import run, summary_table
     scenario = scenario_of(args)
     output = checked_output(args.output or default_output(args, scenario), args.scenario)
+    from sim.output_safety import refuse_study_overwrite
+    refuse_study_overwrite(output, force=False)
     result = run(scenario, output)
     if args.json:
         print(dumps(result.summary))

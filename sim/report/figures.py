@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from sim.report.aero import aero_figures
 from sim.report.estimate import estimate_figures
 from sim.report.montecarlo import is_montecarlo, montecarlo_figures
 from sim.report.paper import paper_figures
@@ -13,7 +14,8 @@ def make_figures(results: str | Path, outdir: str | Path, gap_s: tuple[float, fl
                  window_s: tuple[float, float] | None = None) -> list[Path]:
     """Write fig3.png … fig8.png for a results file from ``bet run``, then for every
     formulation under ``/estimate/`` bet_errors_<formulation>.png and
-    residuals_<formulation>.png (:func:`estimate_figures`); return their paths.
+    residuals_<formulation>.png (:func:`estimate_figures`), and for every ``/aero/<formulation>``
+    the aerodynamicist's figures (:func:`sim.report.aero.aero_figures`); return their paths.
 
     ``window_s``, ``gap_s``: as :func:`paper_figures` (default: from the file).
     Figs. 3–8 need the platform data ``/imu/N`` (the truth is overlaid when the file has
@@ -35,4 +37,5 @@ def make_figures(results: str | Path, outdir: str | Path, gap_s: tuple[float, fl
         out += paper_figures(results, outdir, gap_s, window_s)
     if formulations:
         out += estimate_figures(results, outdir)
+        out += aero_figures(results, outdir)
     return out
