@@ -52,6 +52,7 @@ from scipy.interpolate import CubicSpline
 from scipy.signal import firwin, kaiser_beta, resample_poly
 from scipy.spatial.transform import Rotation
 
+from estimator import station_parameters as stpar
 from estimator.acip import AcipCalibration, TriadCalibration, estimate_clock_offset
 from estimator.errors import InputError
 from estimator.estimate import Estimate, StateHistory
@@ -398,7 +399,9 @@ def estimate(strapdown: StrapdownData, acip: AcipData, tracking, initial, frames
     grid = SimpleNamespace(t=inputs.t)
     setup = flt.measurement_setup(grid, tracking, options)
     geometry = meas.StationGeometry.from_stations(tracking.stations)
-    layout = acip_layout(options, len(tracking.stations.name), setup.stations[setup.kinds == "range"])
+    layout = acip_layout(options, len(tracking.stations.name), setup.stations[setup.kinds == "range"],
+                         setup.stations, setup.kinds)
+    modifiers = flt.RowModel.of(options, tracking.stations, geometry)     # light time, troposphere
     epoch_index = setup.epoch_index
     fi = flt.formulation_inputs(strapdown)
     q0 = fi.q0_prior                                    # the IMU's attitude at t0
@@ -418,8 +421,10 @@ def estimate(strapdown: StrapdownData, acip: AcipData, tracking, initial, frames
     full_P0[3:6, 3:6] = options.prior_velocity_mps ** 2 * np.eye(3)
     full_P0[6:9, 6:9] = P_att
     full_P0[N_NAV:N_NAV + N_ACIP, N_NAV:N_NAV + N_ACIP] = P_terms
-    bs = options.range_bias_sigmas(layout.n_stations)
-    full_P0[layout.bias_offset:, layout.bias_offset:] = np.diag(bs ** 2)
+    # the range biases and station parameters: the hybrid's prior (stated σ)
+    full_P0[layout.bias_offset:, layout.bias_offset:] = np.diag(np.concatenate([
+        options.range_bias_sigmas(layout.n_stations) ** 2,
+        stpar.prior_sigmas(options, layout.n_stations).ravel() ** 2]))
     P0 = full_P0[layout.full_index[:, None], layout.full_index[None, :]]
     S = noise_psd(options)
     r0, v0 = initial.r_m50.copy(), initial.v_m50.copy()
@@ -437,9 +442,10 @@ def estimate(strapdown: StrapdownData, acip: AcipData, tracking, initial, frames
 
     def rows_at(nom, bias):
         return flt.linearize_rows(nom, setup.j, setup.dt_row, setup.kinds, setup.stations, setup.z,
-                                   bias, geometry, frames, layout)
+                                   bias, geometry, frames, layout, modifiers)
 
-    prior = flt.InitialPoint(r0, v0, q0, prior_terms.reshape(1, N_ACIP), np.zeros(layout.n_stations))
+    prior = flt.InitialPoint(r0, v0, q0, prior_terms.reshape(1, N_ACIP),
+                             np.zeros(layout.full_n - layout.bias_offset))
     w, f = data_for(prior.terms[0])
     nom = integrate(inputs.t, w, f, r0, v0, q0.as_quat(scalar_first=True), frames,
                     gravity_degree=options.gravity_degree)
@@ -516,8 +522,9 @@ def smooth_iterated(prior, nom, w, f, data_for, rows_at, P0, Qs, setup, layout, 
         x0 = full0[idx]
         kf, Xs, Ps, innov, nis, accepted, reason = forward_pass(
             x0, P0, Fs, Qs, y_pre, H, setup.sigma, setup.row_epoch, postfit_reject, options,
-            [layout.position(i) for i in range(3)], inputs=U)
+            [layout.position(i) for i in range(3)], inputs=U, consider=layout.consider)
         xs, Pss = rts_with_input(Xs, Ps, Fs, Qs, U)
+        xs[:, layout.consider] = 0.0        # considered: never corrected (as estimator.iteration)
         sd = np.sqrt(np.einsum("eii->ei", Pss))
         ratio = float(np.max(np.abs(xs[:, :, 0]) / sd))
         postfit = y_pre - np.einsum("ri,ri->r", H, xs[setup.row_epoch, :, 0])
@@ -546,23 +553,25 @@ def smooth_iterated(prior, nom, w, f, data_for, rows_at, P0, Qs, setup, layout, 
 
 
 
-def acip_layout(options, n_stations: int, range_stations):
-    """The state layout: δr, δv, δθ, the 18 ACIP terms (those with σ > 0), range biases."""
-    from estimator.filter import StateLayout
-    names = [f"{g}_{a}" for g in ("dr", "dv", "dtheta") for a in "xyz"]
-    full = list(range(N_NAV))
+def acip_layout(options, n_stations: int, range_stations, row_stations=(), row_kinds=()):
+    """The state layout: δr, δv, δθ, the 18 ACIP terms (those with σ > 0), then the hybrid's
+    range biases and station parameters (:func:`estimator.filter.build_layout` with no IMU
+    block, shifted past the ACIP terms; its consider positions likewise)."""
+    from estimator.filter import StateLayout, build_layout
+    base = build_layout(options, n_stations, range_stations, (), row_stations, row_kinds)
+    names = list(base.names[:N_NAV])
+    full = list(base.full_index[:N_NAV])
     sig = stated_sigmas(options)
     for b, name in enumerate(ACIP_TERMS):
         for k, a in enumerate("xyz"):
             if sig[3 * b + k] > 0.0:
                 names.append(f"{name}_{a}")
                 full.append(N_NAV + 3 * b + k)
-    bias_sigma = options.range_bias_sigmas(n_stations)
-    stations = np.array(sorted(set(int(s) for s in range_stations if bias_sigma[int(s)] > 0)), int)
-    for s in stations:
-        names.append(f"range_bias_{s}")
-        full.append(N_NAV + N_ACIP + s)
-    return StateLayout(tuple(names), np.asarray(full, int), n_stations, stations, (0,), terms_per_unit=N_ACIP)
+    shift = len(names) - N_NAV
+    names += base.names[N_NAV:]
+    full += [int(i) + N_ACIP for i in base.full_index[N_NAV:]]
+    return StateLayout(tuple(names), np.asarray(full, int), n_stations, base.bias_stations, (0,),
+                       terms_per_unit=N_ACIP, consider=np.asarray(base.consider, int) + shift)
 
 
 def _result(options, layout, inputs, epoch_index, sol, residuals, calibration) -> Estimate:
@@ -605,7 +614,9 @@ def _result(options, layout, inputs, epoch_index, sol, residuals, calibration) -
         opts["acip_calibration_window_applied_s"] = list(calibration.window_s)
     return Estimate(formulation="strapdown_acip", t=nominal.t[epoch_index], smoothed=smoothed,
                     filtered=filtered, terms=terms, terms_unit=0, terms_by_unit={},
-                    range_bias_m=sol.point.bias + full_x0[layout.bias_offset:],
+                    range_bias_m=(sol.point.bias + full_x0[layout.bias_offset:])[:nb],
                     range_bias_sigma_m=sd[layout.bias_offset:layout.bias_offset + nb],
+                    station_parameters=(sol.point.bias + full_x0[layout.bias_offset:])[nb:].reshape(nb, stpar.N_PARAM),
+                    station_parameters_sigma=sd[layout.param_offset:].reshape(nb, stpar.N_PARAM),
                     residuals=residuals, iterations=sol.iterations, converged=sol.converged,
                     history=sol.history, options_json=json.dumps(opts))

@@ -10,6 +10,11 @@ initial state and the error terms, the nominal is re-integrated and re-linearize
 the loop stops when that correction is far below its σ (Gauss–Newton on the MAP problem:
 the prior keeps its original mean; DESIGN.md, "Estimator formulations").
 
+One module (over 700 lines) because the hybrid's state layout, its inputs, its radar-row
+linearization (with the light-time, troposphere and station-parameter modifiers) and the
+assembly of its result all index the same error-state vector; the generic iteration is
+already apart (:mod:`estimator.iteration`), and the layout is the next candidate to move.
+
 Formulations (Heck et al., "Comparison of the Hybrid Inertial Formulation With a
 Classical Inertial Formulation"):
 
@@ -35,23 +40,30 @@ Iteration (:mod:`estimator.iteration`, generic; this module builds the hybrid's 
 :func:`estimator.iteration.map_cost`): each smoothed correction is applied with the largest step length that
 does not increase the cost; an unconverged result is the last nominal plus its own
 correction (each correction carried once). ``history`` holds the cost per iteration.
+
+It stays one module (over 700 lines since the measurement modifiers joined the rows'
+linearization): the options, the state layout, the row linearization and the result
+assembly all read the same layout, and splitting them would pass it through every call.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 from scipy.spatial.transform import Rotation
 
+from estimator import light_time
 from estimator import measurements as meas
+from estimator import station_parameters as stpar
+from estimator import troposphere
 from estimator.errors import InputError
 from estimator.estimate import Estimate, Residuals, StateHistory
-from estimator.frames import EarthFrames
+from estimator.frames import OMEGA_EARTH_RAD_S, EarthFrames
 from estimator.gimbals import resolver_attitude_covariance
 from estimator.gravity import gravitation_m50
 from estimator.iteration import Problem, iterate
@@ -130,6 +142,27 @@ class EstimatorOptions(BaseModel):
     acip_sample_rate_hz: float | None = Field(None, gt=0.0)
     acip_modes: list[dict] | None = Field(None, description="structural modes: frequency_hz, "
                                           "damping_ratio, rate_rms_dps (3), accel_rms_mg (3)")
+    light_time: Literal["model", "ignore"] | None = Field(None, description="the signal's flight "
+                                                          "time (estimator.light_time)")
+    troposphere: Literal["model", "ignore"] | None = Field(None, description="closed-form refraction "
+                                                           "correction from N_s (estimator.troposphere)")
+    surface_refractivity_n: float | list[float] | None = Field(
+        None, description="each station's surface refractivity (one value or a list in "
+        "/tracking/stations order) for the troposphere correction")
+    refractivity_scale_height_m: float | None = Field(None, ge=0.0, description="scale height of "
+                                                      "the exponential profile; 0: CRPL from N_s")
+    troposphere_scale_sigma: float | None = Field(None, ge=0.0, description="1σ relative error of "
+                                                  "the closed-form range and elevation corrections "
+                                                  "(states per station; 0: not estimated)")
+    station_survey_sigma_m: float | None = Field(None, ge=0.0, description="1σ per ENU axis of "
+                                                 "each station's survey error (0: not a state)")
+    clock_offset_sigma_ms: float | None = Field(None, ge=0.0, description="1σ of each station "
+                                                "clock's offset (0: not a state)")
+    angle_bias_sigma_mrad: float | None = Field(None, ge=0.0, description="1σ of each station's "
+                                                "azimuth and elevation bias (0: not a state)")
+    station_parameters: Literal["estimate", "consider"] = Field(
+        "estimate", description="station survey, clock, angle-bias and troposphere states: "
+        "estimated, or considered (Schmidt: in the covariance, never corrected)")
     gate_sigma: float = Field(5.0, gt=0.0, description="reject a measurement beyond this many σ of its innovation")
     gate_arm_position_sigma_m: float = Field(100.0, gt=0.0, description="gating starts once the "
                                              "position σ (largest axis) is below this")
@@ -139,7 +172,7 @@ class EstimatorOptions(BaseModel):
         update = {k: defaults.get(k, v) for k, v in SENSOR_DEFAULTS.items() if getattr(self, k) is None}
         return self.model_copy(update=update) if update else self
 
-    @field_validator("prior_range_bias_m")
+    @field_validator("prior_range_bias_m", "surface_refractivity_n")
     @classmethod
     def _non_negative(cls, value):
         values = value if isinstance(value, list) else [value]
@@ -147,15 +180,22 @@ class EstimatorOptions(BaseModel):
             raise ValueError("must be ≥ 0")
         return value
 
-    def range_bias_sigmas(self, n_stations: int) -> np.ndarray:
-        """The a-priori range-bias 1σ of each station (m)."""
-        value = self.prior_range_bias_m
+    def per_station(self, name: str, n_stations: int) -> np.ndarray:
+        """A field given as one value for every station or a list in /tracking/stations order."""
+        value = getattr(self, name)
         if isinstance(value, list):
             if len(value) != n_stations:
-                raise InputError(f"estimate.prior_range_bias_m: {len(value)} values for "
-                                 f"{n_stations} stations")
+                raise InputError(f"estimate.{name}: {len(value)} values for {n_stations} stations")
             return np.asarray(value, float)
         return np.full(n_stations, float(value))
+
+    def range_bias_sigmas(self, n_stations: int) -> np.ndarray:
+        """The a-priori range-bias 1σ of each station (m)."""
+        return self.per_station("prior_range_bias_m", n_stations)
+
+    def surface_refractivities(self, n_stations: int) -> np.ndarray:
+        """Each station's surface refractivity N_s (N units) for the troposphere correction."""
+        return self.per_station("surface_refractivity_n", n_stations)
 
     def term_sigmas(self) -> dict[str, float]:
         """A-priori 1σ of each error-term block, SI."""
@@ -171,10 +211,14 @@ SENSOR_DEFAULTS = {
     "prior_accel_scale_ppm": 100.0, "prior_gyro_g_sensitive_deg_h_g": 0.025,
     "prior_gyro_g2_sensitive_deg_h_g2": 0.025, "prior_range_bias_m": 5.0, "accel_noise_ug": 5.0,
     "gyro_random_drift_deg_rt_h": 0.0, "velocity_quantum_mps": 0.01, "downlist_interval_s": 1.0,
-    "resolver_sigma_arcsec": math.hypot(20.0 / math.sqrt(12.0), 12.0), "navbase_pitch_deg": 10.6}
+    "resolver_sigma_arcsec": math.hypot(20.0 / math.sqrt(12.0), 12.0), "navbase_pitch_deg": 10.6,
+    "station_survey_sigma_m": 0.0, "clock_offset_sigma_ms": 0.0, "angle_bias_sigma_mrad": 0.0,
+    "surface_refractivity_n": 315.0, "light_time": "model", "troposphere": "model",
+    "refractivity_scale_height_m": 7350.0, "troposphere_scale_sigma": 0.1}
 """Table 1 (calibrated) values of the sensor fields, for flight data with no better knowledge
 (resolvers: 20″ quantization and 12″ noise per gimbal; range bias: the tracking section's
-default σ)."""
+default σ; the station states off; light time and troposphere modelled, ITU-R P.453's mean
+surface refractivity and scale height)."""
 SENSOR_DEFAULTS.update({
     "prior_acip_rate_bias_dps": (0.1, 0.05, 0.05), "prior_acip_accel_bias_mg": (10.0, 5.0, 30.0),
     "prior_acip_rate_scale_ppm": 2000.0, "prior_acip_accel_scale_ppm": 2000.0,
@@ -212,14 +256,20 @@ class StateLayout:
     bias_stations: np.ndarray     # stations whose range bias is a state
     units: tuple[int, ...] = (0,)  # IMU units with an error-term block each (hybrid: every unit used)
     terms_per_unit: int = 15       # error terms per block (15 platform terms; 18 ACIP body terms)
+    consider: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # active positions: consider parameters
 
     @property
     def bias_offset(self) -> int:
         return N_NAV + self.terms_per_unit * len(self.units)
 
     @property
-    def full_n(self) -> int:
+    def param_offset(self) -> int:
+        """Start of the station parameters (estimator.station_parameters), N_PARAM per station."""
         return self.bias_offset + self.n_stations
+
+    @property
+    def full_n(self) -> int:
+        return self.param_offset + stpar.N_PARAM * self.n_stations
 
     @property
     def n(self) -> int:
@@ -231,7 +281,7 @@ class StateLayout:
 
 
 def build_layout(options: EstimatorOptions, n_stations: int, range_stations,
-                 units: tuple[int, ...] = (0,)) -> StateLayout:
+                 units: tuple[int, ...] = (0,), row_stations=(), row_kinds=()) -> StateLayout:
     names, full = [], []
     attitude = options.formulation != "classical_no_misalignment"
     for k, group in enumerate(("dr", "dv", "dtheta")):
@@ -254,7 +304,19 @@ def build_layout(options: EstimatorOptions, n_stations: int, range_stations,
     for s in stations:
         names.append(f"range_bias_{s}")
         full.append(offset + s)
-    return StateLayout(tuple(names), np.asarray(full, int), n_stations, stations, tuple(units))
+    par_sigma = stpar.prior_sigmas(options, n_stations)
+    row_stations, row_kinds = np.asarray(row_stations, int), np.asarray(row_kinds, dtype=str)
+    consider = []
+    for s in range(n_stations):
+        kinds_s = set(row_kinds[row_stations == s].tolist())
+        for p, pname in enumerate(stpar.NAMES):
+            if par_sigma[s, p] > 0 and any(stpar.uses(k, p) for k in kinds_s):
+                if options.station_parameters == "consider":
+                    consider.append(len(names))
+                names.append(f"{pname}_{s}")
+                full.append(offset + n_stations + stpar.N_PARAM * s + p)
+    return StateLayout(tuple(names), np.asarray(full, int), n_stations, stations, tuple(units),
+                       np.asarray(consider, int))
 
 
 def axis_index(axis: str) -> int:
@@ -356,7 +418,9 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     else:
         units, unit_index, first = (int(feed[0]),), None, [0]
     U = len(units)
-    layout = build_layout(options, len(tracking.stations.name), stations[kinds == "range"], units)
+    layout = build_layout(options, len(tracking.stations.name), stations[kinds == "range"], units,
+                          stations, kinds)
+    modifiers = RowModel.of(options, tracking.stations, geometry)
 
     # a-priori values (kept fixed across iterations: MAP Gauss–Newton)
     r_prior, v_prior, R_prior = initial.r_m50.copy(), initial.v_m50.copy(), inputs.q0_prior
@@ -391,7 +455,8 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
         nom, C_mps = state
         Phi_nn, Phi_ne = transition(nom, C_mps, epoch_index, frames, max_step_s=options.transition_step_s,
                                     gravity_degree=options.gravity_degree, unit_index=unit_index)
-        y, H = linearize_rows(nom, j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout)
+        y, H = linearize_rows(nom, j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout,
+                              modifiers)
         return _full_transitions(Phi_nn, Phi_ne, layout), y, H
 
     def prior_offset(point: InitialPoint) -> np.ndarray:
@@ -401,16 +466,18 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
         return full0[layout.full_index]
 
     def residuals_at(state, point: InitialPoint) -> np.ndarray:
-        return linearize_rows(state[0], j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout)[0]
+        return linearize_rows(state[0], j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout,
+                              modifiers)[0]
 
     def moved(point: InitialPoint, dx: np.ndarray) -> InitialPoint:
         full = np.zeros(layout.full_n)
         full[layout.full_index] = dx
         return point.moved(full, layout)
 
-    start = InitialPoint(r_prior.copy(), v_prior.copy(), R_prior, np.zeros((U, 15)), np.zeros(layout.n_stations))
+    start = InitialPoint(r_prior.copy(), v_prior.copy(), R_prior, np.zeros((U, 15)),
+                         np.zeros(layout.full_n - layout.bias_offset))
     problem = Problem(start=start, nominal_at=nominal_at, linearize=linearize, residuals=residuals_at,
-                      prior_offset=prior_offset, moved=moved)
+                      prior_offset=prior_offset, moved=moved, consider=layout.consider)
     out = iterate(problem, P0, Qs, sigma, row_epoch, options, [layout.position(i) for i in range(3)])
     residuals = setup.residuals(out)
     nominal, C_mps = out.state
@@ -476,13 +543,15 @@ def measurement_setup(strapdown: StrapdownData, tracking: Tracking, options: Est
 
 def prior_covariance(options: EstimatorOptions, layout: StateLayout) -> np.ndarray:
     """Diagonal P0 on the active states: initial position, velocity, attitude (hybrid) or
-    misalignment ε0 (classical), each unit's error terms, the range biases (stated σ)."""
+    misalignment ε0 (classical), each unit's error terms, the range biases and the station
+    parameters (stated σ)."""
     term_sig = options.term_sigmas()
     full = np.concatenate([np.full(3, options.prior_position_m ** 2),
                            np.full(3, options.prior_velocity_mps ** 2),
                            np.full(3, (options.prior_attitude_arcsec * ARCSEC) ** 2),
                            *[np.full(3, term_sig[name] ** 2) for _ in layout.units for name in TERM_NAMES],
-                           options.range_bias_sigmas(layout.n_stations) ** 2])
+                           options.range_bias_sigmas(layout.n_stations) ** 2,
+                           stpar.prior_sigmas(options, layout.n_stations).ravel() ** 2])
     return np.diag(full[layout.full_index])
 
 
@@ -570,19 +639,51 @@ def _process_noise(t_epoch: np.ndarray, layout: StateLayout, options: EstimatorO
     return Q
 
 
-def linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames, layout):
+@dataclass(frozen=True)
+class RowModel:
+    """The measurement modifiers applied to h(x) (Orekit style: each one place, switched by
+    ``estimate``): light time, the closed-form troposphere, the station parameters."""
+
+    light_time: bool
+    troposphere: bool
+    N_s: np.ndarray
+    R_station: np.ndarray
+    H: np.ndarray
+
+    @classmethod
+    def of(cls, options: EstimatorOptions, stations, geometry) -> "RowModel":
+        n = len(stations.name)
+        return cls(options.light_time == "model", options.troposphere == "model",
+                   options.surface_refractivities(n),
+                   troposphere.station_radius(np.atleast_1d(stations.lat), np.atleast_1d(stations.alt)),
+                   np.full(n, options.refractivity_scale_height_m))
+
+
+def linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frames, layout,
+                   modifiers: RowModel | None = None):
     """Pre-fit residuals y = z − h(nominal) − b̂ and H rows (R, n) on the active states.
 
     The nominal is carried from its sample to the exact measurement time by a 2nd-order
-    Taylor step (|Δt| ≤ half a sample), and δr(t_m) = δr + Δt·δv."""
+    Taylor step (|Δt| ≤ half a sample), and δr(t_m) = δr + Δt·δv. h(x) is the geometry
+    with the modifiers of ``modifiers`` (None: none); the Jacobian is the geometric one."""
     r = nominal.r[j]
     v = nominal.v[j]
     a = nominal.a_sf[j] + gravitation_m50(r, frames)
     d = dt_row[:, None]
     r_m = r + v * d + 0.5 * a * d * d
     v_m = v + a * d
-    h, H6 = meas.predict_m50(kinds, stations, nominal.t[j] + dt_row, r_m, v_m, geometry, frames,
-                             jacobian=True)
+    t_m = nominal.t[j] + dt_row
+    h, H6 = meas.predict_m50(kinds, stations, t_m, r_m, v_m, geometry, frames, jacobian=True)
+    if modifiers is None:           # the bare geometry
+        modifiers = RowModel(False, False, np.zeros(0), np.zeros(0), np.zeros(0))
+    if modifiers.light_time:
+        h = light_time.predict(kinds, stations, t_m, r_m, v_m, a, geometry, frames)
+    r_e, v_e = frames.m50_to_ecef(t_m, r_m, v_m)
+    tropo_range = tropo_el = np.zeros(len(z))
+    if modifiers.troposphere:
+        dh, tropo_range, tropo_el = troposphere.modifier(kinds, stations, r_e, v_e, geometry,
+                                                          modifiers.N_s, modifiers.R_station, modifiers.H)
+        h = h + dh
     y = meas.residual(kinds, z, h)
     is_range = kinds == "range"
     y = y - np.where(is_range, bias[stations], 0.0)
@@ -591,6 +692,15 @@ def linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frame
     H[:, 3:6] = H6[:, 3:] + dt_row[:, None] * H6[:, :3]
     rows = np.flatnonzero(is_range)
     H[rows, layout.bias_offset + stations[rows]] = 1.0
+    if layout.full_n > layout.param_offset and len(layout.full_index) and layout.full_index.max() >= layout.param_offset:
+        _, H_e = meas.predict(kinds, stations, r_e, v_e, geometry, jacobian=True)
+        w = np.array([0.0, 0.0, OMEGA_EARTH_RAD_S])           # Earth-relative acceleration, ECEF
+        a_e = frames.C_m50_ecef(t_m).inv().apply(a) - 2.0 * np.cross(w, v_e) - np.cross(w, np.cross(w, r_e))
+        D = stpar.partials(kinds, stations, H_e, v_e, a_e, geometry, tropo_range, tropo_el)
+        cols = layout.param_offset + stpar.N_PARAM * stations[:, None] + np.arange(stpar.N_PARAM)[None, :]
+        H[np.arange(len(z))[:, None], cols] = D
+        p_hat = bias[layout.n_stations:].reshape(layout.n_stations, stpar.N_PARAM)[stations]
+        y = y - np.einsum("np,np->n", D, p_hat)
     return y, np.ascontiguousarray(H[:, layout.full_index])
 
 
@@ -639,13 +749,15 @@ def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, term
         by_unit[int(unit)] = out_terms
     main_unit = dominant if dominant in by_unit else int(layout.units[0])
     nb = layout.n_stations
-    bias_out = bias + full_x0[layout.bias_offset:]
+    bias_out = (bias + full_x0[layout.bias_offset:])[:nb]
     return Estimate(formulation=options.formulation, t=t_e, smoothed=smoothed, filtered=filtered,
                     terms=by_unit[main_unit], terms_unit=main_unit,
                     terms_by_unit=by_unit if len(by_unit) > 1 else {},
                     range_bias_m=bias_out, range_bias_sigma_m=sd[layout.bias_offset:layout.bias_offset + nb],
                     residuals=residuals, iterations=iterations, converged=converged,
-                    history=history, options_json=json.dumps(options.model_dump(mode="json")))
+                    history=history, options_json=json.dumps(options.model_dump(mode="json")),
+                    station_parameters=(bias + full_x0[layout.bias_offset:])[nb:].reshape(nb, stpar.N_PARAM),
+                    station_parameters_sigma=sd[layout.param_offset:].reshape(nb, stpar.N_PARAM))
 
 
 # ------------------------------------------------------------------------- files

@@ -12,7 +12,7 @@ Nocedal & Wright §3.1), re-linearize, until the correction is far below its σ.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
@@ -32,6 +32,8 @@ class Problem:
     residuals: Callable           # (state, point) → pre-fit residuals y (R,) (no Jacobians)
     prior_offset: Callable        # point → prior mean − point, (n,) error-state coordinates
     moved: Callable               # (point, δx (n,)) → the point corrected by δx
+    consider: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    """Positions of consider parameters (Schmidt–Kalman): in P with their prior, never corrected."""
 
 
 @dataclass
@@ -78,9 +80,11 @@ def iterate(problem: Problem, P0: np.ndarray, Qs: np.ndarray, sigma: np.ndarray,
         Fs, y_pre, H = problem.linearize(state, point)
         x0 = problem.prior_offset(point)
         kf, Xs, Ps, innov, nis, accepted, reason = forward_pass(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch,
-                                                                postfit_reject, options, position_states)
+                                                                postfit_reject, options, position_states,
+                                                                consider=problem.consider)
         xs, Pss, _, _ = kf.rts_smoother(Xs, Ps, Fs, Qs)
         dx0 = xs[0, :, 0]
+        dx0[problem.consider] = 0.0          # considered: never corrected (the smoother keeps them too)
         ratio = float(np.max(np.abs(dx0) / np.sqrt(np.diag(Pss[0]))))
         postfit = y_pre - np.einsum("ri,ri->r", H, xs[row_epoch, :, 0])
         in_cost = ~postfit_reject          # every row this iteration offers (gated ones too)
@@ -127,11 +131,13 @@ def map_cost(prior_offset: np.ndarray, prior_variance: np.ndarray, residuals: np
 
 
 def forward_pass(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options, position_states,
-                 inputs=None):
+                 inputs=None, consider=()):
     """filterpy forward pass, one scalar update per measurement row (Joseph form, P kept
     symmetric), NIS gating once the largest position σ is below the arming level; rows
     flagged ``postfit_reject`` are skipped; ``inputs`` (E, n): a known input u_e added in
-    each prediction (x = Φx + u, filterpy's B = I). Returns (kf, Xs, Ps, innovation, nis,
+    each prediction (x = Φx + u, filterpy's B = I). The ``consider`` states are restored after
+    each update (Schmidt: K = 0 on them — their estimate and own covariance keep the prior, the
+    cross-covariances follow the full update). Returns (kf, Xs, Ps, innovation, nis,
     accepted, reason) per epoch / row."""
     n = len(x0)
     kf = KalmanFilter(dim_x=n, dim_z=1)
@@ -161,6 +167,9 @@ def forward_pass(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, opt
     skip = postfit_reject.tolist()
     Hr = [H[r:r + 1] for r in range(R)]
     dot = np.dot
+    consider = np.asarray(consider, int)
+    cc = np.ix_(consider, consider)
+    x_c, P_cc = x0.reshape(n, 1)[consider].copy(), P0[cc].copy()
     for e in range(E):
         if e > 0:
             kf.F = Fs[e]
@@ -186,6 +195,9 @@ def forward_pass(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, opt
             kf.update(ys[r], H=h)
             P = kf.P + kf.P.T           # symmetrize: 0.5·(P + Pᵀ), one temporary
             P *= 0.5
+            if len(consider):
+                kf.x[consider] = x_c
+                P[cc] = P_cc
             kf.P = P
             accepted[r] = True
         Xs[e] = kf.x

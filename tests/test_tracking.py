@@ -11,7 +11,7 @@ from pydantic import ValidationError
 from estimator.frames import WGS84, EarthFrames, geodetic_to_ecef
 from estimator.measurements import MODELS, StationGeometry, predict, residual
 from sim.sensors import SensorSettings
-from sim.sensors.tracking import Station, TrackingSettings, simulate
+from sim.sensors.tracking import EFFECTS_OFF, Station, TrackingSettings, simulate
 from sim.truth import Truth
 
 EPOCH = "1981-04-14T17:42:30"
@@ -49,7 +49,12 @@ def frames():
 
 @pytest.fixture(scope="module")
 def truth(frames):
-    t = np.arange(900 * 120 + 1) / 120.0
+    return pass_truth(frames)
+
+
+def pass_truth(frames, rate_hz: float = 120.0) -> Truth:
+    """The analytic pass as a Truth record sampled at ``rate_hz`` over 900 s."""
+    t = np.arange(round(900 * rate_hz) + 1) / rate_hz
     r_m50, v_m50 = frames.ecef_to_m50(t, path_ecef(t), velocity_ecef(t))
     n = len(t)
     z1 = np.zeros(n)
@@ -60,7 +65,7 @@ def truth(frames):
 
 def settings(**kw):
     base = dict(stations=STATIONS, kinds=["range", "azimuth", "elevation", "range_rate"],
-                start_s=450.0, sample_rate_hz=1.0, elevation_mask_deg=2.0)
+                start_s=450.0, sample_rate_hz=1.0, elevation_mask_deg=2.0, **EFFECTS_OFF)
     return TrackingSettings(**{**base, **kw})
 
 
@@ -271,7 +276,7 @@ def test_sts1_nominal_radars(sts1_truth):
     covered = np.isin(seconds, tr.t).mean()
     assert covered > 0.9, covered                                      # the tracked arc is continuous
     # noise off: the radar sees the truth geometry (pymap3d from the truth ECEF position)
-    quiet, _ = run(s.model_copy(update={**QUIET, "stations": [
+    quiet, _ = run(s.model_copy(update={**QUIET, **EFFECTS_OFF, "stations": [
         st.model_copy(update={"range_bias_m": 0.0}) for st in s.stations]}), truth, frames,
         np.random.SeedSequence(0))
     idx = np.searchsorted(truth.t, quiet.t)
