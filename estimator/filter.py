@@ -255,8 +255,8 @@ class StateLayout:
     n_stations: int
     bias_stations: np.ndarray     # stations whose range bias is a state
     units: tuple[int, ...] = (0,)  # IMU units with an error-term block each (hybrid: every unit used)
-    terms_per_unit: int = 15       # error terms per block (15 platform terms; 18 ACIP body terms)
     consider: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # active positions: consider parameters
+    terms_per_unit: int = 15       # error terms per block (15 platform terms; 18 ACIP body terms)
 
     @property
     def bias_offset(self) -> int:
