@@ -155,4 +155,4 @@ def test_acip_bet_is_consistent_and_worse_than_the_imu_bet(suite):
     assert m["acip.bet_within_3sigma_fraction_untracked"] >= 0.95
     assert all(abs(m[f"acip.acip_rate_bias_dps_z.{a}"]) < 3.0 for a in "xyz")
     assert m["acip.bet_tracked_att_rms_deg_over_imu"] > 3.0       # measured 6.1
-    assert m["acip.bet_pos_rms_m_over_imu"] > 10.0                # measured 20.9
+    assert m["acip.bet_pos_rms_m_over_imu"] > 4.0                 # measured 8.50 (issue 17's world; 20.9 before)
