@@ -117,6 +117,31 @@ class EstimatorOptions(BaseModel):
         "noise: √(q²/12 + σ_n²)); mapped onto the attitude through the gimbal geometry")
     navbase_pitch_deg: float | None = Field(None, ge=-90.0, le=90.0,
                                             description="IMU case nose-up on the navigation base")
+    dynamic_data: Literal["imu", "acip"] = Field("imu", description="the body data the strapdown "
+                                                 "formulation integrates: the IMU-derived or the ACIP's")
+    acip_calibration: Literal["none", "imu_window"] = Field(
+        "none", description="imu_window: the ACIP terms calibrated against the IMU body data on a "
+        "quiescent window, their covariance the BET's prior")
+    acip_calibration_window_s: tuple[float, float] | None = Field(
+        None, description="the window (IMU time); None: first sample to 10 s before the first roll")
+    acip_clock_offset_s: float | None = Field(None, description="ACIP tag − IMU time; None: estimated")
+    acip_rate_hz: float = Field(10.0, gt=0.0, description="the ACIP data decimated to this rate")
+    acip_passband_hz: float = Field(2.0, gt=0.0)
+    acip_stopband_hz: float = Field(4.5, gt=0.0, description="below the first mode (5.2 Hz) and "
+                                    "the output Nyquist frequency")
+    acip_stopband_db: float = Field(60.0, gt=20.0)
+    # the ACIP's stated statistics (None: resolved from the sensors section, else ACIP spec)
+    prior_acip_rate_bias_dps: tuple[float, float, float] | None = None
+    prior_acip_accel_bias_mg: tuple[float, float, float] | None = None
+    prior_acip_rate_scale_ppm: float | None = Field(None, ge=0.0)
+    prior_acip_accel_scale_ppm: float | None = Field(None, ge=0.0)
+    prior_acip_rate_misalignment_arcsec: float | None = Field(None, ge=0.0)
+    prior_acip_accel_misalignment_arcsec: float | None = Field(None, ge=0.0)
+    acip_rate_noise_dps: float | None = Field(None, ge=0.0, description="white, per package sample")
+    acip_accel_noise_mg: float | None = Field(None, ge=0.0, description="white, per package sample")
+    acip_sample_rate_hz: float | None = Field(None, gt=0.0)
+    acip_modes: list[dict] | None = Field(None, description="structural modes: frequency_hz, "
+                                          "damping_ratio, rate_rms_dps (3), accel_rms_mg (3)")
     light_time: Literal["model", "ignore"] | None = Field(None, description="the signal's flight "
                                                           "time (estimator.light_time)")
     troposphere: Literal["model", "ignore"] | None = Field(None, description="closed-form refraction "
@@ -194,6 +219,17 @@ SENSOR_DEFAULTS = {
 (resolvers: 20″ quantization and 12″ noise per gimbal; range bias: the tracking section's
 default σ; the station states off; light time and troposphere modelled, ITU-R P.453's mean
 surface refractivity and scale height)."""
+SENSOR_DEFAULTS.update({
+    "prior_acip_rate_bias_dps": (0.1, 0.05, 0.05), "prior_acip_accel_bias_mg": (10.0, 5.0, 30.0),
+    "prior_acip_rate_scale_ppm": 2000.0, "prior_acip_accel_scale_ppm": 2000.0,
+    "prior_acip_rate_misalignment_arcsec": 100.0, "prior_acip_accel_misalignment_arcsec": 100.0,
+    "acip_rate_noise_dps": 0.01, "acip_accel_noise_mg": 1.0, "acip_sample_rate_hz": 170.0,
+    "acip_modes": [
+        {"frequency_hz": 5.2, "damping_ratio": 0.02, "rate_rms_dps": [0.04, 0.03, 0.0], "accel_rms_mg": [1.0, 0.0, 4.0]},
+        {"frequency_hz": 8.8, "damping_ratio": 0.02, "rate_rms_dps": [0.02, 0.0, 0.04], "accel_rms_mg": [0.0, 3.0, 0.0]},
+        {"frequency_hz": 13.5, "damping_ratio": 0.03, "rate_rms_dps": [0.05, 0.0, 0.0], "accel_rms_mg": [2.0, 0.0, 1.0]}]})
+"""The ACIP's: 1 % of full scale (±10/5/5 °/s, ±1/0.5/3 g), 2000 ppm, 100″, its noise and
+structural modes (the package's specification as the sensors section states it)."""
 
 
 def options_from(fields: dict) -> EstimatorOptions:
@@ -220,10 +256,11 @@ class StateLayout:
     bias_stations: np.ndarray     # stations whose range bias is a state
     units: tuple[int, ...] = (0,)  # IMU units with an error-term block each (hybrid: every unit used)
     consider: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # active positions: consider parameters
+    terms_per_unit: int = 15       # error terms per block (15 platform terms; 18 ACIP body terms)
 
     @property
     def bias_offset(self) -> int:
-        return N_NAV + 15 * len(self.units)
+        return N_NAV + self.terms_per_unit * len(self.units)
 
     @property
     def param_offset(self) -> int:
@@ -541,7 +578,7 @@ class InitialPoint:
         """This point plus a correction in full error-state coordinates (C = exp([δθ×])·C)."""
         U = self.terms.shape[0]
         return InitialPoint(self.r0 + full[0:3], self.v0 + full[3:6], Rotation.from_rotvec(full[6:9]) * self.R0,
-                            self.terms + full[N_NAV:layout.bias_offset].reshape(U, 15),
+                            self.terms + full[N_NAV:layout.bias_offset].reshape(U, -1),
                             self.bias + full[layout.bias_offset:])
 
 

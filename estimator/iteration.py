@@ -81,7 +81,7 @@ def iterate(problem: Problem, P0: np.ndarray, Qs: np.ndarray, sigma: np.ndarray,
         x0 = problem.prior_offset(point)
         kf, Xs, Ps, innov, nis, accepted, reason = forward_pass(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch,
                                                                 postfit_reject, options, position_states,
-                                                                problem.consider)
+                                                                consider=problem.consider)
         xs, Pss, _, _ = kf.rts_smoother(Xs, Ps, Fs, Qs)
         dx0 = xs[0, :, 0]
         dx0[problem.consider] = 0.0          # considered: never corrected (the smoother keeps them too)
@@ -131,15 +131,18 @@ def map_cost(prior_offset: np.ndarray, prior_variance: np.ndarray, residuals: np
 
 
 def forward_pass(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, options, position_states,
-                 consider=()):
+                 inputs=None, consider=()):
     """filterpy forward pass, one scalar update per measurement row (Joseph form, P kept
     symmetric), NIS gating once the largest position σ is below the arming level; rows
-    flagged ``postfit_reject`` are skipped. The ``consider`` states are restored after each
-    update (Schmidt: K = 0 on them — their estimate and own covariance keep the prior, the
+    flagged ``postfit_reject`` are skipped; ``inputs`` (E, n): a known input u_e added in
+    each prediction (x = Φx + u, filterpy's B = I). The ``consider`` states are restored after
+    each update (Schmidt: K = 0 on them — their estimate and own covariance keep the prior, the
     cross-covariances follow the full update). Returns (kf, Xs, Ps, innovation, nis,
     accepted, reason) per epoch / row."""
     n = len(x0)
     kf = KalmanFilter(dim_x=n, dim_z=1)
+    if inputs is not None:
+        kf.B = np.eye(n)
     kf.inv = _inv_1x1          # scalar updates: S is 1×1 (np.linalg.inv costs ~10 µs a call)
     kf.x = x0.reshape(n, 1).copy()
     kf.P = P0.copy()
@@ -171,7 +174,7 @@ def forward_pass(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch, postfit_reject, opt
         if e > 0:
             kf.F = Fs[e]
             kf.Q = Qs[e]
-            kf.predict()
+            kf.predict(u=None if inputs is None else inputs[e][:, None])
         for r in range(starts[e], starts[e + 1]):
             h = Hr[r]
             P = kf.P

@@ -24,14 +24,25 @@ def handle(args) -> int:
     with open_h5(source) as f:      # a run file: the options its estimate was told (its statistics)
         group = f"estimate/{args.formulation or 'hybrid'}"
         told = json.loads(f[group].attrs.get("options_json", "{}")) if group in f else {}
+    if args.dynamic_data:
+        fields["dynamic_data"] = args.dynamic_data
+    if args.acip_calibration:
+        fields["acip_calibration"] = args.acip_calibration
     options = options_from({**told, **fields})
     strapdown, tracking, initial, frames = read_inputs(source, args.tracking)
+    acip = None
+    if options.dynamic_data == "acip":
+        from estimator.records import AcipData
+        with open_h5(source) as f:
+            if "acip" not in f:
+                raise InputError(f"{source}: --dynamic-data acip but the file holds no /acip")
+            acip = AcipData.from_h5(f)
     start = time.perf_counter()
     try:
         initial, options, initial_record = choose(strapdown, tracking, frames, options, initial,
                                                   args.initial_state, args.fit_window)
         fitted = time.perf_counter()
-        est = estimate(strapdown, tracking, initial, frames, options)
+        est = estimate(strapdown, tracking, initial, frames, options, acip=acip)
     except InputError as exc:
         if args.initial_state is not None and str(exc).startswith(str(args.initial_state)):
             raise
@@ -39,7 +50,8 @@ def handle(args) -> int:
         raise InputError(f"{blame}: {exc}") from None
     elapsed = time.perf_counter() - fitted
     from sim.score import residual_counts
-    summary = {"file": str(source), "formulation": est.formulation, "iterations": est.iterations,
+    summary = {"file": str(source), "formulation": est.formulation, "dynamic_data": options.dynamic_data,
+               "iterations": est.iterations,
                "converged": est.converged,
                "timing": {"initial_state_s": round(fitted - start, 3), "estimate_s": round(elapsed, 3)},
                "residuals": residual_counts(est.residuals), "initial_state": initial_record,
@@ -88,6 +100,12 @@ def register(subparsers) -> None:
     p.add_argument("--tracking", type=Path, help="HDF5 file with /tracking (default: FILE)")
     p.add_argument("-o", "--output", type=Path, default=None,
                    help="output HDF5 file: FILE's groups plus /estimate/<formulation> (default FILE.bet.h5)")
+    p.add_argument("--dynamic-data", choices=["imu", "acip"], default=None,
+                   help="the body data of the strapdown formulation: imu (the preprocessor's /strapdown, "
+                        "default) or acip (/acip, paper eqs. 1-2)")
+    p.add_argument("--acip-calibration", choices=["none", "imu_window"], default=None,
+                   help="with --dynamic-data acip: imu_window calibrates the ACIP terms against the IMU "
+                        "body data before the first roll")
     p.add_argument("--formulation", choices=["hybrid", "classical", "classical_no_misalignment"],
                    help="default hybrid")
     p.add_argument("--initial-state", type=Path, default=None, metavar="FILE",
