@@ -1,7 +1,7 @@
 extends: sts1_nominal.yaml
 description: >
   The nominal platform (REFSMMAT) turned so that the orbit normal is platform y: the
-  platform-to-body 3-2-1 pitch then sweeps to 89.8 deg at 1322 s (through the Euler
+  platform-to-body 3-2-1 pitch then sweeps to 88.9 deg (89.8 deg on the standard-atmosphere trajectory before the non-standard default) (through the Euler
   singularity of the paper's eq. 3). Processed with the Euler path, which warns; the
   rotation path (RotationSpline) is scored beside it.
 sensors:

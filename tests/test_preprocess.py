@@ -398,7 +398,8 @@ def test_sts1_integral_reproduces_truth_velocity_at_every_knot(sts1):
 
 def test_sts1_euler_path_misalignment_changes_truncation(sts1):
     """The paper's Euler path is not misalignment-invariant: on the real entry (pitch in
-    the platform to 83°) a 10° misalignment changes its rates by ~0.027 °/s (the rotation
+    the platform to 83°) a 10° misalignment changes its rates by ~0.007 °/s (0.027 °/s on the standard-atmosphere
+    trajectory before issue 19; the rotation
     path: < 1e-9 °/s, test_sts1_misalignment_independence)."""
     truth, *_ = sts1
     opts = PreprocessOptions(selection="fixed", unit=1, attitude_path="euler")
@@ -413,7 +414,7 @@ def test_sts1_euler_path_misalignment_changes_truncation(sts1):
     dw = np.abs(b.w_body - a.w_body).max() / DPS
     df = np.abs(b.f_body - a.f_body).max() / MG
     print(f"\nEuler path, ε0 = 10° vs 0: max difference {dw:.4f} °/s, {df:.3f} mg")
-    assert 0.0135 <= dw <= 0.054 and 0.055 <= df <= 0.22
+    assert 0.0034 <= dw <= 0.0136 and 0.012 <= df <= 0.048     # measured 0.0068 °/s, 0.024 mg
 
 
 def test_sts1_table1_interpolating_and_adaptive(sts1):

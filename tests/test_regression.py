@@ -91,7 +91,7 @@ def test_every_radar_outlier_is_rejected_and_no_good_point(suite):
 
 def test_euler_path_breaks_at_the_singularity_and_the_rotation_path_does_not(suite):
     m, base = suite("singularity"), suite("sts1_nominal")
-    assert m["singularity.euler_max_pitch_deg"] > 89.0
+    assert m["singularity.euler_max_pitch_deg"] > 88.5      # 88.90° on the issue-19 trajectory (89.8° before)
     assert m["strapdown.rate_rms_dps"] > 5.0 * m["singularity.rotation_path.rate_rms_dps"]
     assert m["singularity.rotation_path.rate_rms_dps"] <= 1.1 * base["strapdown.rate_rms_dps"]
     assert m["singularity.rotation_path.accel_rms_mg"] <= 1.1 * base["strapdown.accel_rms_mg"]

@@ -41,6 +41,11 @@ def _formulations(path):
         return Estimate.formulations_in(f)
 
 
+def _aero_formulations(path):
+    with h5py.File(path, "r") as f:
+        return sorted(f["aero"]) if "aero" in f else []
+
+
 def test_estimate_figures_are_written_as_readable_pngs(results, figures):
     outdir, paths = figures
     formulations = _formulations(results)
@@ -48,6 +53,8 @@ def test_estimate_figures_are_written_as_readable_pngs(results, figures):
     expected = [f"fig{i}.png" for i in range(3, 9)]
     for name in formulations:
         expected += [f"bet_errors_{name}.png", f"residuals_{name}.png"]
+    for name in _aero_formulations(results):             # issue 19: the aerodynamicist's figures
+        expected += [f"aero_{s}_{name}.png" for s in ("coefficients", "errors", "density")]
     assert [p.name for p in paths] == expected
     assert sorted(p.name for p in outdir.iterdir()) == sorted(expected)  # no temporary left over
     for name in formulations:
@@ -97,8 +104,10 @@ def test_without_truth_the_error_figure_says_so(results, tmp_path):
     paths = make_figures(flight, tmp_path / "out")
     names = _formulations(flight)
     # issue 18: everything that does not need /truth — Figs. 3–8 from the platform data, then the estimate's
+    # and of the aero figures the coefficients against Mach (their errors and the density need the truth)
     assert [p.name for p in paths] == [f"fig{i}.png" for i in range(3, 9)] + \
-        [f"{s}_{n}.png" for n in names for s in ("bet_errors", "residuals")]
+        [f"{s}_{n}.png" for n in names for s in ("bet_errors", "residuals")] + \
+        [f"aero_coefficients_{n}.png" for n in _aero_formulations(flight)]
     assert all(matplotlib.image.imread(p).shape[0] > 300 for p in paths)
     with h5py.File(flight, "r") as f:
         est = Estimate.from_h5(f, names[0])
