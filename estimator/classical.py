@@ -339,7 +339,7 @@ def estimate(strapdown: StrapdownData, tracking, initial, frames, options) -> Es
     feed = np.asarray(strapdown.unit, int)
     unit = int(np.bincount(feed[feed > 0]).argmax()) if np.any(feed > 0) else 1
     layout = flt.build_layout(options, len(tracking.stations.name), setup.stations[setup.kinds == "range"],
-                              (unit,))
+                              (unit,), setup.stations, setup.kinds)     # station parameters as the hybrid's
     epoch_index = setup.epoch_index
     prior = flt.InitialPoint(initial.r_m50.copy(), initial.v_m50.copy(),
                              Rotation.from_matrix(inputs.C_platform_m50.T),     # the REFSMMAT: ε0 = 0
@@ -372,7 +372,7 @@ def estimate(strapdown: StrapdownData, tracking, initial, frames, options) -> Es
 
     problem = Problem(start=prior, nominal_at=nominal_at, linearize=linearize,
                           residuals=lambda nominal, point: residuals(nominal, point)[0],
-                          prior_offset=prior_offset, moved=moved)
+                          prior_offset=prior_offset, moved=moved, consider=layout.consider)
     sol = iterate(problem, flt.prior_covariance(options, layout),
                   flt._process_noise(inputs.t[epoch_index], layout, options), setup.sigma,
                   setup.row_epoch, options, [layout.position(i) for i in range(3)])
@@ -429,5 +429,7 @@ def _result(options, layout, inputs, strapdown, epoch_index, sol, unit, residual
     return Estimate(formulation=options.formulation, t=nominal.t[epoch_index], smoothed=smoothed,
                     filtered=filtered, terms=terms, terms_unit=int(unit), terms_by_unit={},
                     range_bias_m=bias_out, range_bias_sigma_m=sd[layout.bias_offset:layout.bias_offset + nb],
+                    station_parameters=(sol.point.bias + full_x0[layout.bias_offset:])[nb:].reshape(nb, -1),
+                    station_parameters_sigma=sd[layout.param_offset:].reshape(nb, -1),
                     residuals=residuals, iterations=sol.iterations, converged=sol.converged,
                     history=sol.history, options_json=json.dumps(options.model_dump(mode="json")))
