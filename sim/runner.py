@@ -102,7 +102,6 @@ def execute(scenario: Scenario, truth: Truth | None = None) -> RunResult:
         true_bias = sensors.errors["tracking"]["range_bias_m"][0]
         summary.update(estimate_summary(est, truth, sd, sensors.errors.get("platform_imu", {}), true_bias,
                                         sensors.errors.get("acip")))
-        summary["dynamic_data"] = options.dynamic_data
         mark = time.perf_counter()
         from sim.aero_stage import run_stage
         aero, summary["aero"] = run_stage(scenario, truth, est, sd,

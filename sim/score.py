@@ -8,6 +8,8 @@ JSBSim-rate truth (interpolation error ≪ every error scored here).
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.stats import chi2
@@ -76,11 +78,12 @@ def preferred_unit(strapdown: StrapdownData) -> int:
 def estimate_summary(est, truth: Truth, strapdown: StrapdownData, imu_errors: dict | None = None,
                      true_range_bias_m=None, acip_errors: dict | None = None) -> dict:
     """The estimator's blocks of a run summary: ``formulation``, :func:`score_estimate`'s
-    ``bet``/``filter``, ``iterations``, ``converged``, ``residuals``, and — given the
+    ``bet``/``filter``, ``iterations``, ``converged``, ``residuals``, ``dynamic_data`` (imu | acip), and — given the
     sensors' drawn errors and the stations' true range biases — ``terms``."""
     out = {"formulation": est.formulation, **score_estimate(est, truth),
            "iterations": est.iterations, "converged": est.converged,
-           "residuals": residual_counts(est.residuals)}
+           "residuals": residual_counts(est.residuals),
+           "dynamic_data": json.loads(est.options_json or "{}").get("dynamic_data", "imu")}
     if imu_errors is not None and true_range_bias_m is not None:
         out["terms"] = score_terms(est, imu_errors, preferred_unit(strapdown), np.asarray(true_range_bias_m, float),
                                    acip_errors)
