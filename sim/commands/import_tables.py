@@ -25,6 +25,6 @@ def handle(args) -> int:
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("import", help="text tables (a YAML manifest and CSVs) → our HDF5 layout")
-    p.add_argument("manifest", type=Path, help="manifest YAML (README: Bring your own flight)")
+    p.add_argument("manifest", type=Path, help="manifest YAML (docs/flight-data.md)")
     p.add_argument("-o", "--output", type=Path, required=True, help="output HDF5 file")
     p.set_defaults(func=handle)
