@@ -446,7 +446,6 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     P0 = prior_covariance(options, layout)
 
     Qs = pe.add_process_noise(_process_noise(t[epoch_index], layout, options), t[epoch_index], layout, options)
-    extras = {"S": np.zeros((len(epoch_index), N_NAV, pe.N_UNIT * U))}   # platform_errors' sensitivity
     R_P_b = Rotation.from_quat(strapdown.q_platform_body[first], scalar_first=True)
     if unit_index is None:
         unit_index = np.zeros(len(t), np.int64)        # U = 1: the same arithmetic as no index
@@ -464,7 +463,11 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
         # arcminute here is immaterial)
         C_mps = np.stack([C_mp] + [(Rotation.from_quat(prev.q[j_u], scalar_first=True) * R_P_b[u].inv())
                                    .as_matrix() for u, j_u in enumerate(first) if u > 0])
-        nom = integrate(t, inputs.w_x, inputs.f_x, point.r0, point.v0, point.R0.as_quat(scalar_first=True),
+        w_x, f_x = inputs.w_x, inputs.f_x
+        if previous is not None:           # the platform-error values, removed as Table 1's are
+            w_x, f_x = pe.corrected_inputs(w_x, f_x, t, previous[0].q, previous[1], unit_index, layout,
+                                           point.bias, options)
+        nom = integrate(t, w_x, f_x, point.r0, point.v0, point.R0.as_quat(scalar_first=True),
                         frames, C_m50_platform=C_mps, terms=[ErrorTerms.from_vector(x) for x in point.terms],
                         gravity_degree=options.gravity_degree, unit_index=unit_index)
         return nom, C_mps
@@ -475,9 +478,8 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
                                     gravity_degree=options.gravity_degree, unit_index=unit_index)
         y, H = linearize_rows(nom, j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout,
                               modifiers)
-        Phi, extras["S"] = pe.transitions(_full_transitions(Phi_nn, Phi_ne, layout), Phi_nn, nom, C_mps,
-                                          epoch_index, unit_index, layout, options)
-        y = y - pe.row_offset(H, row_epoch, pe.nav_offset(extras["S"], layout, point.bias), layout)
+        Phi = pe.transitions(_full_transitions(Phi_nn, Phi_ne, layout), Phi_nn, nom, C_mps,
+                             epoch_index, unit_index, layout, options)
         return Phi, y, H
 
     def prior_offset(point: InitialPoint) -> np.ndarray:
@@ -489,7 +491,7 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     def residuals_at(state, point: InitialPoint) -> np.ndarray:
         y, H = linearize_rows(state[0], j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout,
                               modifiers)
-        return y - pe.row_offset(H, row_epoch, pe.nav_offset(extras["S"], layout, point.bias), layout)
+        return y
 
     def moved(point: InitialPoint, dx: np.ndarray) -> InitialPoint:
         full = np.zeros(layout.full_n)
@@ -505,7 +507,7 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
     nominal, C_mps = out.state
     return _result(options, layout, nominal, inputs, epoch_index, out.Xs, out.Ps, out.xs, out.Pss,
                    out.point.terms, out.point.bias, list(C_mps), strapdown, residuals, out.iterations,
-                   out.converged, out.history, dominant, pe.nav_offset(extras["S"], layout, out.point.bias))
+                   out.converged, out.history, dominant)
 
 
 @dataclass
@@ -734,9 +736,8 @@ def linearize_rows(nominal, j, dt_row, kinds, stations, z, bias, geometry, frame
 
 
 def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, terms, bias, C_unit,
-            strapdown, residuals, iterations, converged, history, dominant, nav_offset=None) -> Estimate:
-    """States on the epochs: nominal ⊕ filtered / smoothed corrections, with covariances
-    (``nav_offset`` (E, 9): the platform-error states' effect, estimator.platform_errors)."""
+            strapdown, residuals, iterations, converged, history, dominant) -> Estimate:
+    """States on the epochs: nominal ⊕ filtered / smoothed corrections, with covariances."""
     full_n = layout.full_n
     idx = layout.full_index
     E = len(epoch_index)
@@ -748,8 +749,6 @@ def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, term
     def history_of(X, P) -> StateHistory:
         full_x = np.zeros((E, full_n))
         full_x[:, idx] = X[:, :, 0]
-        if nav_offset is not None:
-            full_x[:, :N_NAV] += nav_offset
         full_P = np.zeros((E, full_n, full_n))
         full_P[:, idx[:, None], idx[None, :]] = P
         R_b = Rotation.from_rotvec(full_x[:, 6:9]) * R_nom

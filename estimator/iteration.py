@@ -66,7 +66,8 @@ def iterate(problem: Problem, P0: np.ndarray, Qs: np.ndarray, sigma: np.ndarray,
     :data:`LINE_SEARCH_STEPS` that does not raise :func:`map_cost` on the same rows); stop
     when every correction is below ``convergence_sigma`` of its σ, after
     ``max_iterations`` (the result is then the last nominal ⊕ its own correction: each
-    correction carried once), or when no step lowers the cost.
+    correction carried once), or when no step lowers the cost (a correction below
+    :data:`LINEAR_REGIME_SIGMA` is then taken whole).
 
     ``options``: the estimator options (``max_iterations``, ``convergence_sigma``,
     ``gate_sigma``, ``gate_arm_position_sigma_m``); ``position_states``: where δr x, y, z
@@ -108,6 +109,11 @@ def iterate(problem: Problem, P0: np.ndarray, Qs: np.ndarray, sigma: np.ndarray,
                                   sigma, in_cost)
             if trial_cost <= cost:
                 break
+            if ratio < LINEAR_REGIME_SIGMA:
+                # within the linear regime the full step (this first trial) is the
+                # smoother's solution; the noise-free cost is not its objective (below)
+                step["undamped"] = True
+                break
         else:
             step["step"] = 0.0
             break        # no step lowers the cost: stop (not converged) rather than climb
@@ -147,6 +153,16 @@ def reduced_grid(Fs: np.ndarray, Qs: np.ndarray, row_epoch: np.ndarray):
 
 LINE_SEARCH_STEPS = (1.0, 0.5, 0.25, 0.125, 0.0625, 0.03125)
 """Step lengths tried, in order, for the damped Gauss–Newton update."""
+
+LINEAR_REGIME_SIGMA = 1.0
+"""Below this largest correction (in σ) a step the line search would refuse is taken whole
+(``"undamped": true`` in the history). :func:`map_cost` is the cost of a nominal with no
+process noise along it; the smoother's estimate with process-noise states (the
+Gauss–Markov drift, the accelerometer's velocity random walk) minimizes the cost with the
+noise in it, so near the solution its full step may raise the noise-free cost (measured:
+75 of 100 default-world runs stopped unconverged at a 0.2–0.4σ correction before this).
+The line search is kept where it matters — far from the solution, where the linearization
+is off."""
 
 
 def map_cost(prior_offset: np.ndarray, prior_variance: np.ndarray, residuals: np.ndarray,

@@ -17,10 +17,13 @@ noise σ²(1 − φ²) (Gelb, *Applied Optimal Estimation*, 1974, §4.6). Their 
 
 are integrated here per filter epoch by the trapezoid over the epoch's end samples,
 Φ_nx(e) = ½Δt·(Φ_nn(e)·F(t_{e−1}) + F(t_e)·φ(e)), beside the navigation block the
-strapdown transition gives. The estimated values are carried in the iteration's point as
-a linear offset of the nominal: the navigation effect of p̂ is S(e)·p̂, S the cumulative
-sensitivity S(e) = Φ_nn(e)·S(e−1) + Φ_nx(e)·D(e−1), D(e) = φ(e)·D(e−1) — subtracted from the
-rows' residuals and added to the reported trajectory (the terms are small: ≤ 1e-4 of f).
+strapdown transition gives. The estimated values p̂ (the iteration's point) are removed
+from the body data the nominal is integrated from (:func:`corrected_inputs`), as the
+mechanization removes Table 1's terms: the nominal is re-linearized about them. (Carried
+instead as a linear offset S(e)·p̂ of a nominal without them, 10″ over 30 min of 1–2 g
+puts the nominal hundreds of metres from the vehicle and the rows' Jacobians with it: the
+default world's BET was 18 % overconfident on the tracked arc.)
+
 ``consider``: in P with their prior and cross-covariances, never corrected (Schmidt 1966;
 Bierman 1977, §VIII), so the reported σ includes them.
 
@@ -35,6 +38,7 @@ from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, Field
+from scipy.spatial.transform import Rotation
 
 ARCSEC = math.pi / (180.0 * 3600.0)
 DEG_H = math.pi / (180.0 * 3600.0)
@@ -141,12 +145,10 @@ def force_partials(f_platform: np.ndarray, C_mp: np.ndarray) -> np.ndarray:
 
 
 def transitions(Phi: np.ndarray, Phi_nn: np.ndarray, nominal, C_mps: np.ndarray, epoch_index: np.ndarray,
-                unit_index: np.ndarray, layout, options) -> tuple[np.ndarray, np.ndarray]:
-    """The active Φ (E, n, n) with the extras' navigation columns and decay, and the
-    cumulative sensitivity S (E, 9, N_UNIT·U) of the navigation error to their values at t0."""
+                unit_index: np.ndarray, layout, options) -> np.ndarray:
+    """The active Φ (E, n, n) with the extras' navigation columns Φ_nx and their decay."""
     U = len(layout.units)
     t_e = nominal.t[epoch_index]
-    phi_u = decay(t_e, options)
     units = np.asarray(unit_index, int)[epoch_index]
     F = np.zeros((len(epoch_index), 9, N_UNIT * U))
     for u in range(U):
@@ -155,38 +157,62 @@ def transitions(Phi: np.ndarray, Phi_nn: np.ndarray, nominal, C_mps: np.ndarray,
             i = epoch_index[at]
             F[at, :, N_UNIT * u:N_UNIT * (u + 1)] = force_partials(nominal.f_platform[i],
                                                                  np.broadcast_to(C_mps[u], (len(i), 3, 3)))
-    phi = np.tile(phi_u, (1, U))
+    phi = np.tile(decay(t_e, options), (1, U))
     dt = np.diff(t_e, prepend=t_e[0])
     Phi_nx = np.zeros_like(F)
     Phi_nx[1:] = 0.5 * dt[1:, None, None] * (Phi_nn[1:] @ F[:-1] + F[1:] * phi[1:, None, :])
-    S = np.zeros_like(F)
-    D = np.ones(N_UNIT * U)
-    for e in range(1, len(t_e)):
-        S[e] = Phi_nn[e] @ S[e - 1] + Phi_nx[e] * D
-        D = D * phi[e]
     pos, local = _block(layout)
     if len(pos):
         nav = np.flatnonzero(layout.full_index < 9)
         Phi[:, nav[:, None], pos[None, :]] = Phi_nx[:, layout.full_index[nav]][:, :, local]
         Phi[:, pos, pos] = phi[:, local]
-    return Phi, S
+    return Phi
+
+
+def sensitivity(Phi: np.ndarray, layout) -> np.ndarray:
+    """(E, n_nav, k) the navigation error at each epoch per unit of the k active extras at t0,
+    from the active Φ: S(e) = Φ_nn(e)·S(e−1) + Φ_nx(e)·D(e−1), D(e) = φ(e)·D(e−1) (what
+    :func:`transitions` tells the filter, for checks against an integration)."""
+    pos, _ = _block(layout)
+    nav = np.flatnonzero(layout.full_index < 9)
+    S = np.zeros((len(Phi), len(nav), len(pos)))
+    D = np.ones(len(pos))
+    for e in range(1, len(Phi)):
+        S[e] = Phi[e][np.ix_(nav, nav)] @ S[e - 1] + Phi[e][np.ix_(nav, pos)] * D
+        D = D * Phi[e][pos, pos]
+    return S
+
+
+def corrected_inputs(w_x: np.ndarray, f_x: np.ndarray, t: np.ndarray, q_m50_x: np.ndarray,
+                     C_mps: np.ndarray, unit_index: np.ndarray, layout, bias: np.ndarray, options):
+    """The body data with the point's platform-error values removed (what the nominal is
+    integrated from): f_P = C_P_X·f_x, f_x − C_X_P·(N̂·f_P + â∘|f_P|), w_x + C_X_P·m̂(t) with
+    m̂(t) = m̂(t0)·exp(−(t − t0)/τ) — the inverse of the sensing (I + N)·f, (1 + a·sign f)·f
+    and the drift, to first order in the terms. C_X_P from ``q_m50_x`` (the previous
+    nominal's attitude; the lag is second order and vanishes as the iteration converges)
+    and ``C_mps`` (U, 3, 3) per unit. The inputs themselves when every value is zero."""
+    U = len(layout.units)
+    p = values(layout, bias).reshape(U, N_UNIT)
+    if not np.any(p):
+        return w_x, f_x
+    C_m50_x = Rotation.from_quat(q_m50_x, scalar_first=True).as_matrix()
+    C_p_x = np.einsum("uji,njk->unik", np.asarray(C_mps, float), C_m50_x)[np.asarray(unit_index, int),
+                                                                           np.arange(len(t))]
+    f_P = np.einsum("nij,nj->ni", C_p_x, f_x)
+    N = np.zeros((U, 3, 3))
+    for k, (i, j) in enumerate(NONORTHOGONALITY):
+        N[:, i, j] = p[:, k]
+    unit = np.asarray(unit_index, int)
+    error_P = np.einsum("nij,nj->ni", N[unit], f_P) + p[unit, 6:9] * np.abs(f_P)
+    drift_P = p[unit, 9:12] * np.exp(-(np.asarray(t, float) - t[0]) / options.gyro_markov_tau_s)[:, None]
+    to_x = np.transpose(C_p_x, (0, 2, 1))
+    return (w_x + np.einsum("nij,nj->ni", to_x, drift_P), f_x - np.einsum("nij,nj->ni", to_x, error_P))
 
 
 def values(layout, bias: np.ndarray) -> np.ndarray:
     """(N_UNIT·U,) the point's values of the extras (from its bias-and-parameter vector)."""
     start = layout.extra_offset - layout.bias_offset
     return np.asarray(bias[start:start + N_UNIT * len(layout.units)], float)
-
-
-def nav_offset(S: np.ndarray, layout, bias: np.ndarray) -> np.ndarray:
-    """(E, 9) the navigation effect S(e)·p̂ of the point's extras (true − nominal)."""
-    return S @ values(layout, bias)
-
-
-def row_offset(H: np.ndarray, row_epoch: np.ndarray, offset: np.ndarray, layout) -> np.ndarray:
-    """(R,) H_nav · offset(row's epoch): what the extras' values add to each predicted row."""
-    nav = np.flatnonzero(layout.full_index < 9)
-    return np.einsum("rk,rk->r", H[:, nav], offset[row_epoch][:, layout.full_index[nav]])
 
 
 def estimates(layout, bias: np.ndarray, full_x0: np.ndarray, sd: np.ndarray, u: int) -> dict:

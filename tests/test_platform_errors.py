@@ -47,28 +47,37 @@ def _nav_error(a, b) -> np.ndarray:
     return np.hstack([b.r - a.r, b.v - a.v, dth])
 
 
+def _data(segment, group, p):
+    """The body data carrying the term p (the clean integration's attitude relates P and body)."""
+    frames, t, w, f, r0, v0, q0 = segment
+    C_mp = Rotation.from_quat(q0, scalar_first=True).as_matrix()
+    clean = integrate(t, w, f, r0, v0, q0, frames, C_m50_platform=C_mp)
+    C_pb = (Rotation.from_matrix(C_mp).inv() * Rotation.from_quat(clean.q, scalar_first=True))   # P ← body
+    f_P = C_pb.apply(f)
+    if group == "accel_nonorthogonality":
+        N = np.zeros((3, 3))
+        for (i, j), a in zip(pe.NONORTHOGONALITY, p[:6]):
+            N[i, j] = a
+        return w, f + C_pb.inv().apply(f_P @ N.T)                      # senses (I + N)·f
+    if group == "accel_scale_asymmetry":
+        return w, f + C_pb.inv().apply(p[6:9] * np.abs(f_P))
+    m = p[9:12] * np.exp(-(t - t[0]) / TAU)[:, None]                  # the drift the data leave in
+    return w - C_pb.inv().apply(m), f
+
+
 def _case(segment, group):
     """The nominal from data carrying the term p, the truth from clean data, and p (12,)."""
     frames, t, w, f, r0, v0, q0 = segment
     C_mp = Rotation.from_quat(q0, scalar_first=True).as_matrix()        # the platform: body at t0
     clean = integrate(t, w, f, r0, v0, q0, frames, C_m50_platform=C_mp)
-    C_pb = (Rotation.from_matrix(C_mp).inv() * Rotation.from_quat(clean.q, scalar_first=True))   # P ← body
-    f_P = C_pb.apply(f)
     p = np.zeros(pe.N_UNIT)
-    w_data, f_data = w, f
     if group == "accel_nonorthogonality":
         p[:6] = np.array([20.0, -15.0, 25.0, 10.0, -30.0, 18.0]) * ARCSEC
-        N = np.zeros((3, 3))
-        for (i, j), a in zip(pe.NONORTHOGONALITY, p[:6]):
-            N[i, j] = a
-        f_data = f + C_pb.inv().apply(f_P @ N.T)                       # senses (I + N)·f
     elif group == "accel_scale_asymmetry":
         p[6:9] = np.array([60.0, -40.0, 80.0]) * 1e-6
-        f_data = f + C_pb.inv().apply(p[6:9] * np.abs(f_P))
-    else:                                                              # the drift the data leave in
+    else:
         p[9:12] = np.array([0.05, -0.03, 0.04]) * DEG_H
-        m = p[9:12] * np.exp(-(t - t[0]) / TAU)[:, None]
-        w_data = w - C_pb.inv().apply(m)
+    w_data, f_data = _data(segment, group, p)
     nominal = integrate(t, w_data, f_data, r0, v0, q0, frames, C_m50_platform=C_mp)
     truth_path = clean if group != "gyro_markov_drift" else integrate(t, w, f, r0, v0, q0, frames, C_m50_platform=C_mp)
     return frames, t, nominal, truth_path, C_mp, p
@@ -76,7 +85,8 @@ def _case(segment, group):
 
 @pytest.mark.parametrize("group", list(pe.GROUPS))
 def test_each_term_alone_against_the_integrated_mechanization(segment, group):
-    """S(e)·p (the filter's linear effect of the term, estimator.platform_errors.transitions)
+    """S(e)·p (the filter's linear effect of the term: estimator.platform_errors.sensitivity of
+    the Φ that transitions gives)
     against truth − nominal, the nominal integrated (RK4) from data that carry the term.
     Sign convention: δ = true − nominal; a drift the data leave in makes the nominal turn
     against the truth (w_data = w − C_b_P·m), an accelerometer error adds to f_data."""
@@ -86,8 +96,10 @@ def test_each_term_alone_against_the_integrated_mechanization(segment, group):
     options = _options()
     layout = build_layout(options, 1, [], (1,), [], [], platform=True)
     Phi = np.tile(np.eye(layout.n), (len(epochs), 1, 1))
-    _, S = pe.transitions(Phi, Phi_nn, nominal, C_mp[None], epochs, np.zeros(len(t), int), layout, options)
-    predicted = S @ p
+    Phi[:, :9, :9] = Phi_nn
+    Phi = pe.transitions(Phi, Phi_nn, nominal, C_mp[None], epochs, np.zeros(len(t), int), layout, options)
+    predicted = pe.sensitivity(Phi, layout) @ p[[layout.full_index[k] - layout.extra_offset
+                                                for k in range(layout.n) if layout.full_index[k] >= layout.extra_offset]]
     actual = _nav_error(nominal, truth_path)[epochs]
     for name, sl, floor in (("position", slice(0, 3), 1e-3), ("velocity", slice(3, 6), 1e-6),
                             ("attitude", slice(6, 9), 1e-12)):
@@ -99,6 +111,38 @@ def test_each_term_alone_against_the_integrated_mechanization(segment, group):
             continue
         assert size > 100 * floor
         assert miss < BOUND[group][name] * size
+
+
+CORRECTED_BOUND = {"accel_nonorthogonality": 5e-4, "accel_scale_asymmetry": 1.5e-4, "gyro_markov_drift": 1e-6}
+"""Relative miss of the nominal integrated from the corrected data (measured 2.3e-4 / 2.1e-4,
+7.0e-5 / 6.1e-5, 0: second order in the terms — the correction reads f_P from the data
+that carry them)."""
+
+
+@pytest.mark.parametrize("group", list(pe.GROUPS))
+def test_corrected_inputs_put_the_nominal_back_on_the_truth(segment, group):
+    """The data carrying the term, corrected by its value (estimator.platform_errors
+    .corrected_inputs, what the iteration's nominal is integrated from), integrated again:
+    the nominal lands on the clean integration (the truth path), not S·p away from it."""
+    frames, t, nominal, truth_path, C_mp, p = _case(segment, group)
+    options = _options()
+    layout = build_layout(options, 1, [], (1,), [], [], platform=True)
+    bias = np.zeros(layout.full_n - layout.bias_offset)
+    start = layout.extra_offset - layout.bias_offset
+    bias[start:start + pe.N_UNIT] = p
+    w_data, f_data = _data(segment, group, p)
+    w_c, f_c = pe.corrected_inputs(w_data, f_data, t, nominal.q, C_mp[None], np.zeros(len(t), int), layout,
+                                   bias, options)
+    _, _, _, _, r0, v0, q0 = segment
+    corrected = integrate(t, w_c, f_c, r0, v0, q0, frames, C_m50_platform=C_mp)
+    before = np.abs(_nav_error(nominal, truth_path)).max(0)
+    after = np.abs(_nav_error(corrected, truth_path)).max(0)
+    print(f"\n{group}: truth − nominal max pos {before[:3].max():.3e} m, vel {before[3:6].max():.3e} m/s, "
+          f"att {before[6:].max():.3e} rad; after the correction {after[:3].max():.1e} / {after[3:6].max():.1e} / "
+          f"{after[6:].max():.1e}")
+    assert before[:3].max() > 1.0
+    assert after[:3].max() < CORRECTED_BOUND[group] * before[:3].max()
+    assert after[3:6].max() < CORRECTED_BOUND[group] * before[3:6].max()
 
 
 def test_told_sigma_and_switches():
