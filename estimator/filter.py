@@ -489,9 +489,8 @@ def estimate(strapdown: StrapdownData, tracking: Tracking, initial: InitialState
         return full0[layout.full_index]
 
     def residuals_at(state, point: InitialPoint) -> np.ndarray:
-        y, H = linearize_rows(state[0], j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout,
-                              modifiers)
-        return y
+        return linearize_rows(state[0], j, dt_row, kinds, stations, z, point.bias, geometry, frames, layout,
+                              modifiers, jacobian=False)[0]
 
     def moved(point: InitialPoint, dx: np.ndarray) -> InitialPoint:
         full = np.zeros(layout.full_n)

@@ -1,5 +1,6 @@
 """The iterated filter–smoother (estimator.filter): each correction carried once, a damped
-Gauss–Newton step that never raises the MAP cost, the cost per iteration in history.
+Gauss–Newton step that never raises the MAP cost outside the linear regime (within it the
+full step, which must converge), the cost per iteration in history.
 
 Real sts1_nominal runs (shared JSBSim truth, real sensors, preprocessor, filterpy).
 """
@@ -9,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from estimator.iteration import LINEAR_REGIME_SIGMA
 from sim.runner import run
 from test_estimator import OWN_WORLD, variant
 
@@ -85,8 +87,14 @@ def test_cost_never_increases_and_is_recorded(near, default):
         h = result.estimate.history
         print("\ncost per iteration:", [f"{s['cost']:.4g}" for s in h],
               "steps:", [s.get("step") for s in h])
-        for s in h[:-1]:
-            assert s["cost_after_step"] <= s["cost"]
+        for s, after in zip(h[:-1], h[1:]):
+            if s.get("undamped"):
+                # within the linear regime the full step is taken even where it raises the
+                # noise-free cost (process-noise states): it must then converge
+                assert s["max_correction_sigma"] < LINEAR_REGIME_SIGMA
+                assert after["max_correction_sigma"] < 0.1 * s["max_correction_sigma"]
+            else:
+                assert s["cost_after_step"] <= s["cost"]
         # on the same rows the next iteration starts where the step ended
         for a, b in zip(h[:-1], h[1:]):
             if a["rows_in_cost"] == b["rows_in_cost"]:

@@ -29,6 +29,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
+import checkout_path  # noqa: F401,E402  (this checkout first on sys.path)
 from bench_preprocess import CASES, GOALS, measure  # noqa: E402
 from bench_truth import bare_run  # noqa: E402
 

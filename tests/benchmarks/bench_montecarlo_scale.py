@@ -31,6 +31,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 sys.path.insert(0, str(ROOT))          # this checkout's sim, as the child processes use
 
+import checkout_path  # noqa: F401,E402  (this checkout first on sys.path)
 from sim.runfiles import MAX_RUNS  # noqa: E402
 DEFAULT = HERE / "mc_short.yaml"
 

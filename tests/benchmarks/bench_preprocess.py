@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+import checkout_path  # noqa: F401,E402  (this checkout first on sys.path)
 from estimator.preprocess import PreprocessOptions, output_grid, preprocess
 
 ROOT = Path(__file__).resolve().parents[2]

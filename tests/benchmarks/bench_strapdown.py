@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
+import checkout_path  # noqa: F401,E402  (this checkout first on sys.path)
 from estimator.frames import EarthFrames, enu_from_ecef_matrix, geodetic_to_ecef
 from estimator.preprocess import PreprocessOptions, preprocess
 from estimator.strapdown import integrate, transition

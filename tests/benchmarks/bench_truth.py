@@ -15,6 +15,7 @@ import math
 import time
 from pathlib import Path
 
+import checkout_path  # noqa: F401,E402  (this checkout first on sys.path)
 from sim.guidance import Guidance
 from sim.scenario import load_scenario
 from sim.truth import _new_fdm, _set_initial_conditions, fly

@@ -26,6 +26,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
+import checkout_path  # noqa: F401,E402  (this checkout first on sys.path)
 from estimator import acip_bet as ab  # noqa: E402
 from estimator.filter import EstimatorOptions  # noqa: E402
 from estimator.frames import EarthFrames  # noqa: E402

@@ -30,6 +30,7 @@ import h5py
 import numpy as np
 from scipy.stats import chi2
 
+import checkout_path  # noqa: F401,E402  (this checkout first on sys.path)
 from sim.montecarlo import arc_statistics
 
 TABLE1_SIGMA = {"accel_bias": 10.0, "accel_scale": 100.0, "gyro_bias": 0.022, "gyro_g_sensitive": 0.025,

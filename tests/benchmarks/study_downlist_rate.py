@@ -21,6 +21,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests"))
 
+import checkout_path  # noqa: F401,E402  (this checkout first on sys.path)
 from estimator.preprocess import PreprocessOptions, PreprocessWarning, preprocess  # noqa: E402
 from test_preprocess import ALL_OFF, _err, _grid, _imu, _manoeuvre  # noqa: E402
 

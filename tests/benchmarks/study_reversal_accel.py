@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+import checkout_path  # noqa: F401,E402  (this checkout first on sys.path)
 from estimator.frames import EarthFrames
 from estimator.preprocess import preprocess
 from sim.guidance import Guidance
