@@ -41,8 +41,9 @@ covariance ε0² I + C W Cᵀ (ε0's stated σ; W the resolver error through the
 
 Calibration (``acip_calibration: imu_window``, :func:`calibrate`): the triads' 18 terms by
 generalized least squares against the IMU-derived body data on a quiescent window before
-the first roll, with the stated σ as the prior; its mean and covariance become the BET's
-prior (its covariance full, 18×18).
+the first roll, with the stated σ as the prior and the IMU's own platform errors (bias, scale factor,
+non-orthogonality, asymmetry, drift: told σ) as consider terms of the block means; its mean
+and covariance become the BET's prior (its covariance full, 18×18).
 
 Why one module (over 700 lines): the ACIP inputs (FIR decimation, the gap bridge and its
 covariance), the body-axis error model, the calibration and the re-linearized smoothing
@@ -433,6 +434,43 @@ def quiet_window(strapdown: StrapdownData, threshold_dps: float = 0.5, margin_s:
     return float(t[0]), float(end)
 
 
+def imu_consider_covariance(strapdown: StrapdownData, t_blocks, options) -> tuple[np.ndarray, np.ndarray]:
+    """(3nb, 3nb) covariances, rate and acceleration, of the block means of the IMU-derived
+    body data's error from the IMU's platform terms the calibration does not estimate, as
+    consider terms at their told σ (never the draws): accelerometer bias b, scale factor s,
+    non-orthogonality N and scale-factor asymmetry a (f_P sensed as (I + N)(1 + s + a·sign f)∘f
+    + b, :mod:`estimator.platform_errors`), gyro bias and Gauss–Markov drift d (constant
+    over the window, τ ≫ its length; the body rate relative to the drifting platform errs by
+    C_b_P d). Each block mean's error is J_i p, J_i the block's mean of C_b_P(t)·∂e_P/∂p at
+    f_P = C_P_b f_b; the terms are constants, so the blocks' errors are correlated: J Σ Jᵀ."""
+    from estimator import platform_errors as pe
+    ts = np.asarray(strapdown.t, float)
+    C_Pb = Rotation.from_quat(strapdown.q_platform_body, scalar_first=True)     # body → platform
+    pe_sd = pe.sigmas(options)
+    sd_f = np.concatenate([np.full(3, (options.prior_accel_bias_ug or 0.0) * 1e-6 * G0),
+                           np.full(3, (options.prior_accel_scale_ppm or 0.0) * 1e-6),
+                           pe_sd[pe.GROUPS["accel_nonorthogonality"]], pe_sd[pe.GROUPS["accel_scale_asymmetry"]]])
+    gyro_deg_h = math.hypot(options.prior_gyro_bias_deg_h or 0.0, pe_sd[pe.MARKOV][0] / pe.DEG_H)
+    sd_w = np.full(3, gyro_deg_h * pe.DEG_H)
+    J_f, J_w = [], []
+    for tb in t_blocks:
+        i = np.clip(np.searchsorted(ts, tb), 0, len(ts) - 1)
+        C = C_Pb[i].as_matrix()                                   # (n, 3, 3) C_P_b
+        f_P = np.einsum("nij,nj->ni", C, np.asarray(strapdown.f_body, float)[i])
+        D = np.zeros((len(i), 3, 15))
+        D[:, :, 0:3] = np.eye(3)
+        for a in range(3):
+            D[:, a, 3 + a] = f_P[:, a]
+            D[:, a, 12 + a] = np.abs(f_P[:, a])
+        for col, (r, c) in enumerate(pe.NONORTHOGONALITY):
+            D[:, r, 6 + col] = f_P[:, c]
+        Cb = np.transpose(C, (0, 2, 1))                           # C_b_P
+        J_f.append(np.einsum("nij,njk->ik", Cb, D) / len(i))
+        J_w.append(Cb.mean(axis=0))
+    J_f, J_w = np.concatenate(J_f), np.concatenate(J_w)
+    return (J_w * sd_w ** 2) @ J_w.T, (J_f * sd_f ** 2) @ J_f.T
+
+
 def calibrate(inputs: AcipInputs, strapdown: StrapdownData, options, block_s: float = 20.0,
               attitude_sigma_rad: float = 0.0) -> Calibration:
     """GLS of the 18 terms on the window: block means (``block_s``) of ACIP − IMU body data
@@ -440,7 +478,9 @@ def calibrate(inputs: AcipInputs, strapdown: StrapdownData, options, block_s: fl
     m − x = b + diag(x) k − [x×] μ, with the stated σ as prior. Block-mean noise: the
     ACIP's low-frequency PSD (:func:`noise_psd`) / block length, plus the IMU's — the
     derivative of white attitude (``attitude_sigma_rad``) and velocity-count errors
-    (q/√12), i.e. (e_{i+1} − e_i)/B, tridiagonal."""
+    (q/√12), i.e. (e_{i+1} − e_i)/B, tridiagonal — and the IMU's platform terms as
+    consider covariance (:func:`imu_consider_covariance`; none without
+    ``strapdown.q_platform_body``)."""
     window = tuple(options.acip_calibration_window_s) if options.acip_calibration_window_s else quiet_window(strapdown)
     ts = np.asarray(strapdown.t, float)
     nb = int((window[1] - window[0]) // block_s)
@@ -458,6 +498,8 @@ def calibrate(inputs: AcipInputs, strapdown: StrapdownData, options, block_s: fl
     prior_sd = stated_sigmas(options)
     mean = np.zeros(N_ACIP)
     cov = np.zeros((N_ACIP, N_ACIP))
+    R_imu = ((np.zeros((3 * nb, 3 * nb)),) * 2 if strapdown.q_platform_body is None
+             else imu_consider_covariance(strapdown, [inputs.t[s] for s in sel], options))
     for tri, (m_data, spl, e_imu, off) in enumerate(((w_a, spl_w, attitude_sigma_rad, 0),
                                                       (f_a, spl_f, q_vel, 9))):
         x = np.array([spl(inputs.t[s]).mean(axis=0) for s in sel])          # (nb, 3)
@@ -468,10 +510,9 @@ def calibrate(inputs: AcipInputs, strapdown: StrapdownData, options, block_s: fl
             A[3 * i:3 * i + 3, 0:3] = np.eye(3)
             A[3 * i:3 * i + 3, 3:6] = np.diag(xi)
             A[3 * i:3 * i + 3, 6:9] = -np.array([[0.0, -xi[2], xi[1]], [xi[2], 0.0, -xi[0]], [-xi[1], xi[0], 0.0]])
-        R = np.zeros((3 * nb, 3 * nb))
         Sa = S[3 * tri:3 * tri + 3, 3 * tri:3 * tri + 3] / block_s
         D = (2.0 * np.eye(nb) - np.eye(nb, k=1) - np.eye(nb, k=-1)) * (e_imu / block_s) ** 2
-        R = np.kron(np.eye(nb), Sa) + np.kron(D, np.eye(3))
+        R = np.kron(np.eye(nb), Sa) + np.kron(D, np.eye(3)) + R_imu[tri]
         Ri = np.linalg.inv(R)
         info = A.T @ Ri @ A + np.diag(1.0 / prior_sd[off:off + 9] ** 2)
         c = np.linalg.inv(info)

@@ -219,6 +219,41 @@ def test_calibration_recovers_biases_alone(sts1_truth, strapdown):
         assert np.all(sd[off:off + 3] < 0.05 * ab.stated_sigmas(OPTIONS)[off:off + 3])
 
 
+def test_calibration_carries_the_imu_accelerometer_bias(sts1_truth):
+    """The IMU-derived body data carry the platform's accelerometer bias b_P: the window
+    calibration cannot tell it from the ACIP's, so its accel-bias estimate errs by −C_b_P b_P
+    (the closed form: body axes through the gimbals, b_P drawn at 3σ), and its covariance,
+    with the bias as a consider term at the told σ (10 µg), grows by σ_b² per axis (an
+    isotropic σ_b²I seen in any axes)."""
+    import dataclasses
+
+    from sim.sensors import platform_imu, sense
+    scenario, truth = sts1_truth
+    b_ug = np.array([30.0, -30.0, 30.0])
+    imu = scenario.sensors.platform_imu.model_copy(update={**platform_imu.ERRORS_OFF, "fixed": (
+        scenario.sensors.platform_imu.fixed.model_copy(update={"accel_bias_ug": tuple(b_ug)}))})
+    sensors = sense(scenario.model_copy(update={"sensors": scenario.sensors.model_copy(
+        update={"platform_imu": imu})}), truth)
+    strapdown = preprocess(sensors.imu, scenario.preprocess).strapdown
+    data, errors = _acip(sts1_truth, accel_bias_sigma_pct_fs=1.0)
+    options = OPTIONS.model_copy(update={"prior_accel_scale_ppm": 0.0, "prior_gyro_bias_deg_h": 0.0})
+    inp = ab.acip_inputs(data, strapdown, options)
+    new = ab.calibrate(inp, strapdown, options)
+    old = ab.calibrate(inp, dataclasses.replace(strapdown, q_platform_body=None), options)
+    window = ab.quiet_window(strapdown)
+    t = strapdown.t[(strapdown.t >= window[0]) & (strapdown.t < window[1])]
+    _, _, R = _truth_nav(truth, t)
+    C_P_m50 = np.asarray(strapdown.C_platform_m50)
+    seen = -np.mean([Ri.as_matrix().T @ C_P_m50.T for Ri in R], axis=0) @ (b_ug * 1e-6 * ab.G0)
+    err = new.mean[9:12] - np.asarray(errors["accel_bias"][0], float)
+    var_new, var_old = np.diag(new.covariance)[9:12], np.diag(old.covariance)[9:12]
+    grow = (var_new - var_old) / (10e-6 * ab.G0) ** 2
+    print(f"\naccel-bias error {err / 9.80665e-6} ug, closed form {seen / 9.80665e-6} ug; "
+          f"sd {np.sqrt(var_old) / 9.80665e-6} -> {np.sqrt(var_new) / 9.80665e-6} ug, growth / sigma_b^2 {grow}")
+    assert np.all(np.abs(err - seen) < 2.5e-6 * ab.G0)       # measured ≤ 1.4 µg (x)
+    assert np.all((grow > 0.95) & (grow < 1.05))               # measured 0.99–1.02
+
+
 @pytest.mark.parametrize("frequency_hz, damping", [(5.2, 0.02), (8.8, 0.02), (13.5, 0.03)])
 def test_mode_noise_model_matches_simulated_modes(frequency_hz, damping):
     """Each mode's low-frequency PSD 4ζa²/ω (the filter's model) against the variance growth
