@@ -1,91 +1,170 @@
 """Study: formulations compared on paired Monte Carlo runs (issue 15, hybrid vs classical).
 
 Reads ``bet montecarlo`` output files of one scenario and seed that differ only in
-``estimate.formulation`` (run k has the same sensors and truth in each: paired) and prints,
-per formulation, the BET's Monte Carlo rms error (3-axis) on the tracked arc and the whole
-entry, the σ-ratio and the NEES-in-band fraction per arc, the rms ε0 z-score, and the
-paired BET difference (the second file minus the first) against the smaller formal σ::
+``estimate.formulation`` and the platforms' initial misalignment ε0
+(``sensors.platform_imu.fixed.misalignment_arcsec``); run k has the same seed, so the same
+sensors, radar noise and prior draws, in every file (paired; the script checks the seeds).
+Prints, per arm (formulation, ε0):
 
-    python tests/benchmarks/study_paired_formulations.py HYBRID_MC.h5 CLASSICAL_MC.h5 [...]
+- the BET's Monte Carlo rms error (3-axis, pooled over the runs' epochs) on the tracked
+  arc (first to last accepted radar sample of each run) and the whole entry;
+- per arc (tracked / untracked) and whole: σ-ratio p/v/a, NEES in band, mean NEES — the
+  statistics ``bet montecarlo --json`` reports (``arcs``, ``sigma_ratio``,
+  ``nees_in_band_fraction``), computed by the same :func:`sim.montecarlo.statistics` on the
+  paired runs;
+- the rms ε0 z-score (formulations that estimate ε0);
 
-Files still being written (``FILE.h5.runs/``) are read as far as they go.
+and, for every arm against the hybrid at the same ε0, the paired per-run differences
+hybrid − other of each run's rms error (mean, sd, standard error, range), the ratio of the
+Monte Carlo rms (other / hybrid), and the estimate-to-estimate difference of the BETs
+(rms, max, max against the smaller formal σ)::
+
+    python tests/benchmarks/study_paired_formulations.py MC1.h5 MC2.h5 [...]
+
+Files still being written (``FILE.h5.runs/``) are read as far as they go; only runs present
+in every file of an ε0 are used.
 """
 import glob, json, os, sys
-import h5py, numpy as np
-from scipy.stats import chi2
+
+import h5py
+import numpy as np
+import yaml
+
+from sim.montecarlo import GROUPS, statistics
+from sim.run_store import read_record
 
 AS = 648000.0 / np.pi
-paths = sys.argv[1:]
+SCALE = {"pos": (1.0, "m"), "vel": (100.0, "cm/s"), "att": (AS, "″")}
+SUMMARY = {"pos": ("pos_rms_m", 1.0), "vel": ("vel_rms_mps", 100.0), "att": ("att_rms_arcsec", 1.0)}
 
 
-def _rec(h):
-    return {"t": h["t"][()], "err": h["bet_error"][()], "sig": h["bet_sigma"][()],
-            "nees": h["bet_nees"][()], "tracked": tuple(h.attrs["tracked_s"]),
-            "summary": json.loads(h.attrs["summary_json"])}
+def _eps0(identity: str) -> str:
+    m = yaml.safe_load(identity)["sensors"]["platform_imu"].get("fixed", {}).get("misalignment_arcsec", [0, 0, 0])
+    m = [float(x) for x in (m if isinstance(m, (list, tuple)) else [m] * 3)]
+    return "0" if not any(m) else f"{m[0] / 3600:g}°" if len(set(m)) == 1 else str(m)
 
 
 def load(path):
+    """(formulation, ε0 label, {k: record}) of one finished or partial Monte Carlo file."""
     out = {}
     if os.path.exists(path):
         with h5py.File(path) as h:
-            for k, g in h["montecarlo/runs"].items():
-                out[int(g.attrs["k"])] = _rec(g)
-            form = json.loads(h["montecarlo/runs"][next(iter(h["montecarlo/runs"]))].attrs["summary_json"])["formulation"]
-        return form, out
-    for p in glob.glob(f"{path}.runs/run-*.h5"):
-        with h5py.File(p) as h:
-            out[int(h.attrs["k"])] = _rec(h)
-    form = next(iter(out.values()))["summary"]["formulation"]
-    return form, out
+            identity = str(h.attrs["identity_yaml"])
+            for key, g in h["montecarlo/runs"].items():
+                r = read_record(g, f"{path}:{key}")
+                out[r["k"]] = r
+    else:
+        identity = open(f"{path}.runs/identity.yaml").read()
+        for p in glob.glob(f"{path}.runs/run-*.h5"):
+            with h5py.File(p) as h:
+                r = read_record(h["/"], p)
+                out[r["k"]] = r
+    form = json.loads(next(iter(out.values()))["summary_json"])["formulation"]
+    return form, _eps0(identity), out
 
 
-loaded = [load(p) for p in paths]
-forms = [f for f, _ in loaded]
-data = {f: d for f, d in loaded}
-common = sorted(set.intersection(*[set(d) for d in data.values()]))
-print(f"{len(common)} paired runs")
-rows = []
-for f in forms:
-    err = np.stack([data[f][k]["err"] for k in common])
-    sig = np.stack([data[f][k]["sig"] for k in common])
-    nees = np.stack([data[f][k]["nees"] for k in common])
-    trk = np.stack([(data[f][k]["t"] >= data[f][k]["tracked"][0]) & (data[f][k]["t"] <= data[f][k]["tracked"][1]) for k in common])
-    res = {}
+def on_grid(records):
+    """Each run's BET error, σ and tracked mask on the common 1 Hz grid (as statistics())."""
+    t0 = max(r["t"][0] for r in records); t1 = min(r["t"][-1] for r in records)
+    grid = np.arange(np.ceil(t0 - 1e-6), np.floor(t1 + 1e-6) + 1.0)
+    idx = [np.searchsorted(r["t"], grid) for r in records]
+    err = np.stack([np.asarray(r["bet_error"][i], float) for r, i in zip(records, idx)])
+    sig = np.stack([np.asarray(r["bet_sigma"][i], float) for r, i in zip(records, idx)])
+    trk = np.stack([(grid >= r["tracked_s"][0]) & (grid <= r["tracked_s"][1]) for r in records])
+    return err, sig, trk
+
+
+def arm_table(records):
+    s = statistics(records)["json"]
+    err, sig, trk = on_grid(records)
+    row = {"N": len(records), "nonfinite_sigma_run_epochs": int((~np.isfinite(sig)).any(axis=2).sum())}
     for arc, m in (("tracked", trk), ("whole", np.ones_like(trk))):
-        for g, sl, scale in (("pos", slice(0, 3), 1.0), ("vel", slice(3, 6), 1.0), ("att", slice(6, 9), AS)):
-            ok = m & np.all(np.isfinite(sig[:, :, sl]), axis=2)
-            res["nonfinite_sigma_epochs"] = res.get("nonfinite_sigma_epochs", 0) + int((m & ~ok).sum())
-            e2 = np.sum(err[:, :, sl] ** 2, axis=2)[m]
-            s2 = np.sum(sig[:, :, sl] ** 2, axis=2)[ok]
-            res[f"{arc}_{g}"] = np.sqrt(e2.mean()) * scale
-            res[f"{arc}_{g}_ratio"] = np.sqrt(e2.mean() / s2.mean())
-        # NEES in band on this arc: epochs where ≥ 1 run is in the arc, mean over those runs
-        n_in = m.sum(axis=0)
-        use = n_in > 0
-        mean = np.where(use, np.nansum(np.where(m, nees, 0), axis=0) / np.maximum(n_in, 1), np.nan)
-        lo = chi2.ppf(0.025, 9 * n_in[use]) / n_in[use]; hi = chi2.ppf(0.975, 9 * n_in[use]) / n_in[use]
-        res[f"{arc}_nees_in_band"] = float(np.mean((mean[use] >= lo) & (mean[use] <= hi)))
-        res[f"{arc}_nees_mean"] = float(np.nanmean(nees[m]))
-    z = np.array([data[f][k]["summary"].get("terms", {}).get("misalignment", {}).get("z") or [np.nan] * 3 for k in common], float)
-    res["eps_z_rms"] = float(np.sqrt(np.nanmean(z ** 2))) if np.isfinite(z).any() else float("nan")
-    rows.append((f, res))
-hdr = "| formulation | N | tracked pos m | vel cm/s | att ″ | whole pos m | vel cm/s | att ″ | σ-ratio tracked p/v/a | σ-ratio whole p/v/a | NEES in band tracked / whole | ε0 z rms |"
-print(hdr); print("|" + "---|" * 12)
-for f, r in rows:
-    print(f"| {f} | {len(common)} | {r['tracked_pos']:.3f} | {100 * r['tracked_vel']:.3f} | {r['tracked_att']:.2f} | "
-          f"{r['whole_pos']:.2f} | {100 * r['whole_vel']:.2f} | {r['whole_att']:.2f} | "
-          f"{r['tracked_pos_ratio']:.3f}/{r['tracked_vel_ratio']:.3f}/{r['tracked_att_ratio']:.3f} | "
-          f"{r['whole_pos_ratio']:.3f}/{r['whole_vel_ratio']:.3f}/{r['whole_att_ratio']:.3f} | "
-          f"{r['tracked_nees_in_band']:.3f} / {r['whole_nees_in_band']:.3f} | {r['eps_z_rms']:.2f} |"
-          + (f" ({r['nonfinite_sigma_epochs']} run-epochs with a non-finite σ left out of the σ-ratio)" if r['nonfinite_sigma_epochs'] else ""))
-# paired BET differences (same sensors and truth per k): estimated minus estimated
-if len(forms) >= 2:
-    a, b = forms[0], forms[1]
-    d = np.stack([data[a][k]["err"] - data[b][k]["err"] for k in common])       # = est_b − est_a
-    s = np.stack([np.minimum(data[a][k]["sig"], data[b][k]["sig"]) for k in common])
-    for g, sl, scale, u in (("pos", slice(0, 3), 1.0, "m"), ("vel", slice(3, 6), 100.0, "cm/s"), ("att", slice(6, 9), AS, "″")):
-        mag = np.linalg.norm(d[:, :, sl], axis=2)
-        sg = np.linalg.norm(s[:, :, sl], axis=2)
-        sg = np.where(np.isfinite(sg), sg, np.inf)
-        print(f"paired {b} − {a} BET, {g}: rms {np.sqrt(np.mean(mag ** 2)) * scale:.4g} {u}, max {mag.max() * scale:.4g} {u}, "
-              f"max |Δ|/σ {np.max(mag / sg):.4f}")
+        for g, sl in GROUPS.items():
+            row[f"{arc}_{g}"] = float(np.sqrt(np.sum(err[..., sl] ** 2, axis=-1)[m].mean()))
+    for arc in ("tracked", "untracked"):
+        a = s["arcs"][arc]
+        row[f"{arc}_ratio"] = [a["sigma_ratio"][g] for g in GROUPS]
+        row[f"{arc}_nees_in_band"], row[f"{arc}_nees_mean"] = a["nees_in_band_fraction"], a["nees_mean"]
+    row["whole_ratio"] = [s["sigma_ratio"][g] for g in GROUPS]
+    row["whole_nees_in_band"] = s["nees_in_band_fraction"]
+    row["filter_arcs"] = {arc: ([s["filter_arcs"][arc]["sigma_ratio"][g] for g in GROUPS],
+                                s["filter_arcs"][arc]["nees_in_band_fraction"]) for arc in ("tracked", "untracked")}
+    z = []
+    for r in records:
+        zz = json.loads(r["summary_json"]).get("terms", {}).get("misalignment", {}).get("z")
+        if zz is not None:
+            z.append(zz)
+    row["eps_z_rms"] = float(np.sqrt(np.mean(np.square(z)))) if z else float("nan")
+    return row
+
+
+def fmt3(v):
+    return "/".join("—" if x is None or not np.isfinite(x) else f"{x:.3f}" for x in v)
+
+
+def main(paths):
+    arms = {}
+    for p in paths:
+        form, eps, runs = load(p)
+        arms[(eps, form)] = runs
+    print("| ε0 per axis | formulation | N | tracked pos / vel / att | whole entry pos / vel / att "
+          "| σ-ratio tracked p/v/a | σ-ratio untracked p/v/a | σ-ratio whole p/v/a "
+          "| NEES in band tracked / untracked / whole | NEES mean tracked / untracked | ε0 z rms |")
+    print("|" + "---|" * 11)
+    notes, tables = [], {}
+    for eps in sorted({e for e, _ in arms}, key=lambda e: (e != "0", e)):
+        forms = sorted((f for e, f in arms if e == eps), key=lambda f: (f != "hybrid", f))
+        common = sorted(set.intersection(*[set(arms[(eps, f)]) for f in forms]))
+        for k in common:
+            seeds = {arms[(eps, f)][k]["seed"] for f in forms}
+            if len(seeds) != 1:
+                sys.exit(f"run {k} at ε0 {eps}: seeds differ between formulations {seeds}: not paired")
+        for f in forms:
+            r = arm_table([arms[(eps, f)][k] for k in common])
+            tables[(eps, f)] = r
+            print(f"| {eps} | {f} | {r['N']} | {r['tracked_pos']:.3f} m / {100 * r['tracked_vel']:.3f} cm/s / "
+                  f"{AS * r['tracked_att']:.2f}″ | {r['whole_pos']:.2f} m / {100 * r['whole_vel']:.2f} cm/s / "
+                  f"{AS * r['whole_att']:.2f}″ | {fmt3(r['tracked_ratio'])} | {fmt3(r['untracked_ratio'])} | "
+                  f"{fmt3(r['whole_ratio'])} | {r['tracked_nees_in_band']:.3f} / {r['untracked_nees_in_band']:.3f} / "
+                  f"{r['whole_nees_in_band']:.3f} | {r['tracked_nees_mean']:.2f} / {r['untracked_nees_mean']:.2f} | "
+                  f"{r['eps_z_rms']:.2f} |")
+            if r["nonfinite_sigma_run_epochs"]:
+                notes.append(f"{f} at ε0 {eps}: {r['nonfinite_sigma_run_epochs']} run-epochs with a non-finite σ")
+            fa = r["filter_arcs"]
+            notes.append(f"{f} at ε0 {eps}: forward filter σ-ratio tracked {fmt3(fa['tracked'][0])} "
+                         f"(NEES in band {fa['tracked'][1]:.3f}), untracked {fmt3(fa['untracked'][0])} "
+                         f"(NEES in band {fa['untracked'][1]:.3f})")
+        if "hybrid" not in forms:
+            continue
+        hy = arms[(eps, "hybrid")]
+        for f in forms:
+            if f == "hybrid":
+                continue
+            ot = arms[(eps, f)]
+            print(f"\nε0 {eps}: paired hybrid − {f}, N = {len(common)} (per-run rms error; mean ± sd, s.e., range;"
+                  f" MC rms ratio {f} / hybrid)")
+            for arc, prefix in (("tracked", "tracked_"), ("whole", "")):
+                for g, (key, sc) in SUMMARY.items():
+                    d = np.array([sc * (json.loads(hy[k]["summary_json"])["bet"][prefix + key]
+                                        - json.loads(ot[k]["summary_json"])["bet"][prefix + key]) for k in common])
+                    ratio = tables[(eps, f)][f"{arc}_{g}"] / tables[(eps, "hybrid")][f"{arc}_{g}"]
+                    sd = d.std(ddof=1) if len(d) > 1 else float("nan")
+                    print(f"  {arc:8s} {g}: {d.mean():+.4g} ± {sd:.4g} {SCALE[g][1]} (s.e. {sd / np.sqrt(len(d)):.2g}; "
+                          f"{d.min():+.4g} … {d.max():+.4g}); MC rms ratio {ratio:.3f}")
+            # estimate-to-estimate: err_hybrid − err_other = BET_hybrid − BET_other (same truth)
+            eh, sh, th = on_grid([hy[k] for k in common])
+            eo, so, _ = on_grid([ot[k] for k in common])
+            for arc, m in (("tracked", th), ("whole", np.ones_like(th))):
+                for g, sl in GROUPS.items():
+                    mag = np.linalg.norm((eh - eo)[..., sl], axis=-1)[m]
+                    sg = np.linalg.norm(np.minimum(sh, so)[..., sl], axis=-1)[m]
+                    sg = np.where(np.isfinite(sg) & (sg > 0), sg, np.inf)
+                    sc, u = SCALE[g]
+                    print(f"  BET_hybrid − BET_{f}, {arc:8s} {g}: rms {sc * np.sqrt(np.mean(mag ** 2)):.4g} {u}, "
+                          f"max {sc * mag.max():.4g} {u}, max |Δ|/σ {np.max(mag / sg):.4f}")
+    for n in notes:
+        print("note:", n)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
