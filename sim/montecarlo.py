@@ -44,7 +44,7 @@ from scipy.stats import chi2
 
 from estimator.errors import InputError
 from sim.run_store import FORMAT, RUN_DTYPE, RUN_FIELDS, RunStore, read_record  # noqa: F401  (the engine's API)
-from sim.running_statistics import AERO_KEYS
+from sim.running_statistics import AERO_KEYS, nees_mean_test
 
 GROUPS = {"pos": slice(0, 3), "vel": slice(3, 6), "att": slice(6, 9)}
 
@@ -180,9 +180,10 @@ def statistics(records: list[dict]) -> dict:
         out_json[f"{key}sigma_ratio"] = ratio
         out_json[f"{key}nees_in_band_fraction"] = inside
         all_nees = np.stack([on_grid(r, f"{name}_nees") for r in records])
+        own = [_own_arc_nees(r, name) for r in records]
         out_json["arcs" if name == "bet" else "filter_arcs"] = {
-            arc: arc_statistics(err, sig, all_nees, mask)
-            for arc, mask in (("tracked", tracked), ("untracked", ~tracked))}
+            arc: arc_statistics(err, sig, all_nees, mask, run_sums=np.array([o[j] for o in own]))
+            for j, (arc, mask) in enumerate((("tracked", tracked), ("untracked", ~tracked)))}
         summaries = [json.loads(r["summary_json"]) for r in records]
         keys = [k for k, v in summaries[0][name].items() if isinstance(v, (int, float)) or v is None]
         out_json[name] = {k: _percentiles([s[name].get(k) for s in summaries]) for k in keys}
@@ -194,19 +195,34 @@ def statistics(records: list[dict]) -> dict:
     return {"json": out_json, "arrays": arrays}
 
 
-def arc_statistics(err: np.ndarray, sig: np.ndarray, nees: np.ndarray, mask: np.ndarray) -> dict:
+def _own_arc_nees(record: dict, name: str) -> np.ndarray:
+    """(2, 2): [tracked, untracked] × [Σ NEES, epochs] over the run's own integer epochs
+    (as :class:`sim.running_statistics.RunningStatistics` folds a run, before the common grid
+    is known)."""
+    t = np.asarray(record["t"])
+    own = np.arange(math.ceil(t[0] - 1e-6), math.floor(t[-1] + 1e-6) + 1.0)
+    nees = np.asarray(record[f"{name}_nees"], float)[np.searchsorted(t, own)]
+    a, b = np.asarray(record.get("tracked_s", (np.nan, np.nan)), float)
+    tracked = (own >= a) & (own <= b)
+    return np.array([[nees[m].sum(), m.sum()] for m in (tracked, ~tracked)], float)
+
+
+def arc_statistics(err: np.ndarray, sig: np.ndarray, nees: np.ndarray, mask: np.ndarray,
+                   run_sums: np.ndarray | None = None) -> dict:
     """σ-ratio per group and NEES of one arc, each run's arc its own (``mask`` (N, E): the
     epoch lies in that run's arc; the tracked arc = first to last accepted radar sample).
 
     Pooling: σ-ratio = √(Σ e² / Σ σ²) over every (run, epoch) pair of the arc; NEES per
     epoch = mean over the n_e runs whose arc holds the epoch, against that epoch's own
     two-sided 95 % band χ²(9·n_e)/n_e; ``nees_in_band_fraction`` over the epochs with
-    n_e ≥ 1; ``nees_mean`` over all pairs (9 for a consistent filter)."""
+    n_e ≥ 1; ``nees_mean`` over all pairs (9 for a consistent filter), ``nees_mean_se`` and
+    ``nees_mean_z`` its test with the runs as the samples (:func:`nees_mean_test`; ``run_sums``
+    (N, 2) each run's arc Σ NEES and epoch count, default from ``mask``)."""
     err, sig, nees = (np.asarray(a, float) for a in (err, sig, nees))     # float32 runs: float64 sums
     count = mask.sum(axis=0)                                   # runs per epoch
     if not mask.any():
         return {"sigma_ratio": {g: None for g in GROUPS}, "nees_in_band_fraction": None,
-                "nees_mean": None, "epochs": 0, "run_epochs": 0}
+                "nees_mean": None, "nees_mean_se": None, "nees_mean_z": None, "epochs": 0, "run_epochs": 0}
     ratio = {}
     for group, sl in GROUPS.items():
         e2 = np.sum(err[..., sl] ** 2, axis=-1)[mask]
@@ -217,7 +233,10 @@ def arc_statistics(err: np.ndarray, sig: np.ndarray, nees: np.ndarray, mask: np.
     lo = chi2.ppf(0.025, 9 * count[used]) / count[used]
     hi = chi2.ppf(0.975, 9 * count[used]) / count[used]
     return {"sigma_ratio": ratio, "nees_in_band_fraction": float(np.mean((mean >= lo) & (mean <= hi))),
-            "nees_mean": float(nees[mask].mean()), "epochs": int(used.sum()), "run_epochs": int(mask.sum())}
+            "nees_mean": float(nees[mask].mean()),
+            **(nees_mean_test(np.where(mask, nees, 0.0).sum(axis=1), mask.sum(axis=1)) if run_sums is None
+               else nees_mean_test(run_sums[:, 0], run_sums[:, 1])),
+            "epochs": int(used.sum()), "run_epochs": int(mask.sum())}
 
 
 # ------------------------------------------------------------------------- the engine

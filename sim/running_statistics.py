@@ -105,6 +105,7 @@ class RunningStatistics:
         self.aero_first: dict | None = None
         self.timing: dict[str, float] = {}
         self.timing_keys: list[str] | None = None
+        self.arc_runs: dict[str, tuple[_Column, _Column]] = {}
 
     def fold(self, record: dict) -> None:
         """Add one run (a record of :func:`sim.montecarlo.simulate_run`)."""
@@ -128,6 +129,9 @@ class RunningStatistics:
                 values[f"{name}_{arc}_s2"] = np.where(mask[:, None], s2, 0.0)
                 values[f"{name}_{arc}_nees"] = np.where(mask, nees, 0.0)
                 values[f"{name}_{arc}_count"] = mask.astype(float)
+                sums, counts = self.arc_runs.setdefault(f"{name}_{arc}", (_Column(), _Column()))
+                sums.append(float(nees[mask].sum()))
+                counts.append(float(mask.sum()))
         self.epochs.add(int(own[0]), values)
         summary = json.loads(record["summary_json"])
         for name in NAMES:
@@ -202,7 +206,7 @@ class RunningStatistics:
         count = ep.on(grid, f"{prefix}_count")
         if not count.any():
             return {"sigma_ratio": {g: None for g in GROUPS}, "nees_in_band_fraction": None,
-                    "nees_mean": None, "epochs": 0, "run_epochs": 0}
+                    "nees_mean": None, "nees_mean_se": None, "nees_mean_z": None, "epochs": 0, "run_epochs": 0}
         e2, s2 = ep.on(grid, f"{prefix}_e2"), ep.on(grid, f"{prefix}_s2")
         ratio = {g: float(np.sqrt(e2[:, j].sum() / s2[:, j].sum())) for j, g in enumerate(GROUPS)}
         nees = ep.on(grid, f"{prefix}_nees")
@@ -211,9 +215,30 @@ class RunningStatistics:
         mean = nees[used] / c
         lo = chi2.ppf(0.025, 9 * c) / c
         hi = chi2.ppf(0.975, 9 * c) / c
+        sums, counts = self.arc_runs[prefix]
         return {"sigma_ratio": ratio, "nees_in_band_fraction": float(np.mean((mean >= lo) & (mean <= hi))),
-                "nees_mean": float(nees.sum() / count.sum()), "epochs": int(used.sum()),
-                "run_epochs": int(count.sum())}
+                "nees_mean": float(nees.sum() / count.sum()),
+                **nees_mean_test(sums.values(), counts.values()),
+                "epochs": int(used.sum()), "run_epochs": int(count.sum())}
+
+
+def nees_mean_test(run_sums, run_counts, dof: int = 9) -> dict:
+    """The arc's mean NEES tested with the runs as the independent samples, not the epochs
+    (an arc's epochs share one draw of every constant error: the 95 % band per epoch, and
+    the fraction of epochs inside it, swing together; on the default world's untracked arc
+    a run's arc-mean NEES varies as ~1.6 independent χ²₉ samples would). Ratio estimator
+    R = ΣS_k / Σn_k over the runs k (S_k that run's NEES summed over its arc epochs, n_k
+    their count), its standard error from the runs' spread (Cochran, *Sampling Techniques*,
+    1977, §6.4): se² = N/(N−1)·Σ(S_k − R·n_k)² / (Σn_k)²; ``nees_mean_z`` = (R − 9)/se,
+    |z| < 2 for a consistent estimator in 95 % of studies."""
+    S, n = np.asarray(run_sums, float), np.asarray(run_counts, float)
+    keep = n > 0
+    S, n = S[keep], n[keep]
+    if len(S) < 2:
+        return {"nees_mean_se": None, "nees_mean_z": None}
+    R = S.sum() / n.sum()
+    se = math.sqrt(len(S) / (len(S) - 1) * np.sum((S - R * n) ** 2)) / n.sum()
+    return {"nees_mean_se": float(se), "nees_mean_z": float((R - dof) / se) if se > 0 else None}
 
 
 def _number(v):

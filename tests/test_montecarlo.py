@@ -4,6 +4,7 @@ kills and resume, scheduler address, single-run reproduction, statistics, bad in
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -15,6 +16,7 @@ import h5py
 import numpy as np
 import psutil
 import pytest
+from scipy.stats import chi2
 
 from sim.cli import main
 from sim.montecarlo import run_seed, statistics
@@ -234,6 +236,42 @@ def test_statistics_of_a_consistent_gaussian_population():
             assert a["epochs"] == epochs
             assert all(abs(v - 1.0) < 0.03 for v in a["sigma_ratio"].values())
             assert 0.90 <= a["nees_in_band_fraction"] <= 0.99 and abs(a["nees_mean"] - 9.0) < 0.15
+
+
+def test_nees_mean_test_treats_runs_as_the_samples():
+    """The arc-mean NEES test against the closed form. Each synthetic study: N = 100 runs, an
+    arc of 300 epochs, NEES χ²₉ drawn either once per run (the arc's epochs share it, as the
+    untracked arc's constant errors make them) or per epoch. Over 2000 studies z = (R − 9)/se
+    is standard normal: sd 1 (±0.016 sampling), |z| < 1.96 in 95 %; se matches √(18/N) and
+    √(18/(N·300)). The per-epoch band fraction of the shared-draw studies swings instead (sd
+    well above the binomial 0.013 of independent epochs). NEES × 1.2 in the shared case:
+    E z = 1.8/(√18/10·1.2) = 3.5, caught in most studies."""
+    from sim.running_statistics import nees_mean_test
+    rng = np.random.default_rng(17)
+    N, n, studies = 100, 300, 2000
+    counts = np.full(N, n)
+    for shared, se_expected in ((True, math.sqrt(18.0 / N)), (False, math.sqrt(18.0 / (N * n)))):
+        z, se = [], []
+        for _ in range(studies):
+            nees = (rng.chisquare(9, (N, 1)) * np.ones((1, n))) if shared else rng.chisquare(9, (N, n))
+            r = nees_mean_test(nees.sum(axis=1), counts)
+            z.append(r["nees_mean_z"]), se.append(r["nees_mean_se"])
+        z, se = np.array(z), np.array(se)
+        print(f"\nshared {shared}: z sd {z.std():.3f}, |z|<1.96 {np.mean(np.abs(z) < 1.96):.3f}, "
+              f"se {se.mean():.4f} vs {se_expected:.4f}")
+        assert abs(z.std() - 1.0) < 0.06 and 0.93 < np.mean(np.abs(z) < 1.96) < 0.97
+        assert abs(se.mean() / se_expected - 1.0) < 0.03
+    lo, hi = (chi2.ppf([0.025, 0.975], 9 * N) / N)
+    fractions = []
+    for _ in range(200):
+        per_epoch = (rng.chisquare(9, (N, 1)) * np.ones((1, n))).mean(axis=0)
+        fractions.append(np.mean((per_epoch >= lo) & (per_epoch <= hi)))
+    print("shared-draw band fraction sd", np.std(fractions))
+    assert np.std(fractions) > 0.15
+    caught = np.mean([nees_mean_test((1.2 * rng.chisquare(9, N))[:, None].repeat(n, 1).sum(axis=1),
+                                     counts)["nees_mean_z"] > 1.96 for _ in range(500)])
+    print("NEES x 1.2 caught", caught)
+    assert 0.85 < caught < 0.99
 
 
 def test_running_statistics_of_runs_with_their_own_spans_and_arcs():

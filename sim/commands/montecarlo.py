@@ -34,6 +34,12 @@ def handle(args) -> int:
         print(f"wrote {output}: {stats['runs']} runs; σ-ratio (MC rms / formal) "
               + ", ".join(f"{g} {v:.3f}" for g, v in stats["sigma_ratio"].items())
               + f"; average NEES in its 95 % band at {stats['nees_in_band_fraction']:.1%} of the epochs")
+        for arc in ("tracked", "untracked"):
+            a = stats["arcs"][arc]
+            if a["nees_mean"] is not None:
+                z = "" if a["nees_mean_z"] is None else f", {a['nees_mean_z']:+.2f} standard errors from 9 (runs as the samples)"
+                print(f"BET {arc} arc: σ-ratio " + ", ".join(f"{g} {v:.3f}" for g, v in a["sigma_ratio"].items())
+                      + f"; NEES mean {a['nees_mean']:.2f}{z}; in band at {a['nees_in_band_fraction']:.1%} of its epochs")
         print(f"BET tracked-arc position rms: mean {b['tracked_pos_rms_m']['mean']:.2f} m, "
               f"p95 {b['tracked_pos_rms_m']['p95']:.2f} m; whole entry mean {b['pos_rms_m']['mean']:.1f} m")
         if "aero" in stats:

@@ -116,6 +116,9 @@ def mc_tables(stats: dict) -> str:
         html.append(f"<tr><td>{a} arc NEES in-band fraction</td>"
                     f"{cell(f'arcs.{a}.nees_in_band_fraction', get_dotted(stats, f'arcs.{a}.nees_in_band_fraction'))}"
                     f"{cell(f'filter_arcs.{a}.nees_in_band_fraction', get_dotted(stats, f'filter_arcs.{a}.nees_in_band_fraction'))}</tr>")
+        html.append(f"<tr><td>{a} arc NEES mean − 9 in standard errors (runs as the samples)</td>"
+                    f"{cell(f'arcs.{a}.nees_mean_z', get_dotted(stats, f'arcs.{a}.nees_mean_z'))}"
+                    f"{cell(f'filter_arcs.{a}.nees_mean_z', get_dotted(stats, f'filter_arcs.{a}.nees_mean_z'))}</tr>")
     html.append("</table>")
     html += ['<table class="keys" id="mc-errors-table"><caption>Distribution over the runs of each '
              'run\'s error against truth (3-axis)</caption>',

@@ -30,6 +30,7 @@ import h5py
 import numpy as np
 import yaml
 
+import checkout_path  # noqa: F401,E402  (this checkout first on sys.path)
 from sim.montecarlo import GROUPS, statistics
 from sim.run_store import read_record
 
