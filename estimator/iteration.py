@@ -66,8 +66,8 @@ def iterate(problem: Problem, P0: np.ndarray, Qs: np.ndarray, sigma: np.ndarray,
     :data:`LINE_SEARCH_STEPS` that does not raise :func:`map_cost` on the same rows); stop
     when every correction is below ``convergence_sigma`` of its σ, after
     ``max_iterations`` (the result is then the last nominal ⊕ its own correction: each
-    correction carried once), or when no step lowers the cost (a correction below
-    :data:`LINEAR_REGIME_SIGMA` is then taken whole).
+    correction carried once), or when no step lowers the cost — unless the correction is
+    below :data:`LINEAR_REGIME_SIGMA`: then the full step is taken.
 
     ``options``: the estimator options (``max_iterations``, ``convergence_sigma``,
     ``gate_sigma``, ``gate_arm_position_sigma_m``); ``position_states``: where δr x, y, z

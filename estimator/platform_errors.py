@@ -195,14 +195,13 @@ def corrected_inputs(w_x: np.ndarray, f_x: np.ndarray, t: np.ndarray, q_m50_x: n
     p = values(layout, bias).reshape(U, N_UNIT)
     if not np.any(p):
         return w_x, f_x
+    unit = np.asarray(unit_index, int)
     C_m50_x = Rotation.from_quat(q_m50_x, scalar_first=True).as_matrix()
-    C_p_x = np.einsum("uji,njk->unik", np.asarray(C_mps, float), C_m50_x)[np.asarray(unit_index, int),
-                                                                           np.arange(len(t))]
+    C_p_x = np.einsum("uji,njk->unik", np.asarray(C_mps, float), C_m50_x)[unit, np.arange(len(t))]
     f_P = np.einsum("nij,nj->ni", C_p_x, f_x)
     N = np.zeros((U, 3, 3))
     for k, (i, j) in enumerate(NONORTHOGONALITY):
         N[:, i, j] = p[:, k]
-    unit = np.asarray(unit_index, int)
     error_P = np.einsum("nij,nj->ni", N[unit], f_P) + p[unit, 6:9] * np.abs(f_P)
     drift_P = p[unit, 9:12] * np.exp(-(np.asarray(t, float) - t[0]) / options.gyro_markov_tau_s)[:, None]
     to_x = np.transpose(C_p_x, (0, 2, 1))

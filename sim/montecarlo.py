@@ -44,7 +44,7 @@ from scipy.stats import chi2
 
 from estimator.errors import InputError
 from sim.run_store import FORMAT, RUN_DTYPE, RUN_FIELDS, RunStore, read_record  # noqa: F401  (the engine's API)
-from sim.running_statistics import AERO_KEYS, nees_mean_test
+from sim.running_statistics import AERO_KEYS, nees_mean_test, own_epochs
 
 GROUPS = {"pos": slice(0, 3), "vel": slice(3, 6), "att": slice(6, 9)}
 
@@ -199,11 +199,8 @@ def _own_arc_nees(record: dict, name: str) -> np.ndarray:
     """(2, 2): [tracked, untracked] × [Σ NEES, epochs] over the run's own integer epochs
     (as :class:`sim.running_statistics.RunningStatistics` folds a run, before the common grid
     is known)."""
-    t = np.asarray(record["t"])
-    own = np.arange(math.ceil(t[0] - 1e-6), math.floor(t[-1] + 1e-6) + 1.0)
-    nees = np.asarray(record[f"{name}_nees"], float)[np.searchsorted(t, own)]
-    a, b = np.asarray(record.get("tracked_s", (np.nan, np.nan)), float)
-    tracked = (own >= a) & (own <= b)
+    _, idx, tracked = own_epochs(record)
+    nees = np.asarray(record[f"{name}_nees"], float)[idx]
     return np.array([[nees[m].sum(), m.sum()] for m in (tracked, ~tracked)], float)
 
 

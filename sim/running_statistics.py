@@ -112,10 +112,7 @@ class RunningStatistics:
         t = np.asarray(record["t"])
         self.n += 1
         self.t0, self.t1 = max(self.t0, float(t[0])), min(self.t1, float(t[-1]))
-        own = np.arange(math.ceil(t[0] - 1e-6), math.floor(t[-1] + 1e-6) + 1.0)
-        idx = np.searchsorted(t, own)
-        a, b = np.asarray(record.get("tracked_s", (np.nan, np.nan)), float)
-        tracked = (own >= a) & (own <= b)
+        own, idx, tracked = own_epochs(record)
         values: dict[str, np.ndarray] = {}
         for name in NAMES:
             e = np.asarray(record[f"{name}_error"], float)[idx]        # float64 sums of the stored values
@@ -220,6 +217,15 @@ class RunningStatistics:
                 "nees_mean": float(nees.sum() / count.sum()),
                 **nees_mean_test(sums.values(), counts.values()),
                 "epochs": int(used.sum()), "run_epochs": int(count.sum())}
+
+
+def own_epochs(record: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A run's own integer epochs [⌈t₀⌉, ⌊t₁⌋], their indices in ``record["t"]`` and the
+    mask of its tracked arc (``tracked_s``; none when absent)."""
+    t = np.asarray(record["t"])
+    own = np.arange(math.ceil(t[0] - 1e-6), math.floor(t[-1] + 1e-6) + 1.0)
+    a, b = np.asarray(record.get("tracked_s", (np.nan, np.nan)), float)
+    return own, np.searchsorted(t, own), (own >= a) & (own <= b)
 
 
 def nees_mean_test(run_sums, run_counts, dof: int = 9) -> dict:
