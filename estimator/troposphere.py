@@ -19,14 +19,26 @@ traces instead, ``sim/sensors/refraction.py``):
   At high elevation and a target above the troposphere they reduce to the textbook
   ΔR = 1e-6·N_s·H / sin E and ε = 1e-6·N_s·cot E (Bean & Dutton eq. 3.64 form).
 
-  evaluated along the mean ray elevation E + ε₀/2 (one refinement with the first bending
-  ε₀: the ray leaves at E + ε and meets the target near E). Against the world's ray trace
-  (same profile) this leaves 0.05 % of the bending and ≤ 2 % of the delay at 2°, 600 km.
+* the ray's curvature, to second order in N (Fermat's principle): the ray leaves at
+  E + ε, rises above the chord by δh(s) = ∫₀ˢ θ and meets it at the target, θ(s) = ε − τ(s)
+  its angle to the chord, τ(s) = 1e-6·N_s·cos E/H·I₀(s) the straight-ray bending
+  accumulated to s and ε = (1/ρ)∫₀^ρ τ its mean. Lifting the ray by δh lowers the
+  refractivity it crosses by −∫(N/H)·δh = −∫θ² (by parts, δh(0) = δh(ρ) = 0); its extra
+  length is +½∫θ². So
+
+      ΔR = 1e-6·N_s·I₀(ρ) − ½·∫₀^ρ (τ(s) − ε)² ds        (straight ray at the geometric E),
+
+  the integral by Gauss–Legendre over s = ρ·u² (nodes where τ changes, near the station).
+  The elevation error is the straight-ray ε along the mean ray elevation E + ε₀/2 (ε₀ the
+  first bending: the ray leaves at E + ε and meets the target near E). Against the world's
+  ray trace (same profile) this leaves ≤ 0.1 % of the bending and ≤ 0.1 % of the delay
+  over 2–40°, 50–700 km (the straight ray alone at E + ε/2 left 2 % of the delay,
+  −0.9 m at 2°, 600 km: the first rows of every pass).
 
 The correction is computed at the geometric elevation of the predicted line of sight.
-Neglected (the residual the world carries): the ray's own curvature beyond that
-refinement, the day's departure of N_s from the value told (estimated per station as
-relative scale states, ``estimator.station_parameters``).
+Neglected (the residual the world carries): higher orders of the curvature, the day's
+departure of N_s from the value told (estimated per station as relative scale states,
+``estimator.station_parameters``).
 """
 
 from __future__ import annotations
@@ -52,14 +64,34 @@ def crpl_scale_height_m(N_s) -> np.ndarray:
     return 1000.0 / np.log(N_s / (N_s + dN))
 
 
-def _straight_ray(N_s, R, H, rho, E):
-    sE = np.sin(E)
+def _partial_path(R, H, s, sE):
+    """I₀(s) = ∫₀ˢ exp(−h(s′)/H) ds′ along the straight ray, h ≈ s′·sin E + s′²/(2R)."""
     a = sE * np.sqrt(R / (2.0 * H))
-    b = (rho + R * sE) / np.sqrt(2.0 * R * H)
-    I0 = np.sqrt(np.pi * R * H / 2.0) * (erfcx(a) - np.exp(a * a - b * b) * erfcx(b))
+    b = (s + R * sE) / np.sqrt(2.0 * R * H)
+    return np.sqrt(np.pi * R * H / 2.0) * (erfcx(a) - np.exp(a * a - b * b) * erfcx(b))
+
+
+def _straight_ray(N_s, R, H, rho, E):
+    """(∫N ds along the chord, mean straight-ray bending ε) at elevation E."""
+    sE = np.sin(E)
+    I0 = _partial_path(R, H, rho, sE)
     h_rho = rho * sE + rho * rho / (2.0 * R)
     I1 = R * H * (-np.expm1(-h_rho / H)) - R * sE * I0
     return 1e-6 * N_s * I0, 1e-6 * N_s * np.cos(E) / H * (I0 - I1 / rho)
+
+
+CURVATURE_NODES = 32
+_U, _W = np.polynomial.legendre.leggauss(CURVATURE_NODES)
+_U, _W = 0.5 * (_U + 1.0), 0.5 * _W
+
+
+def _curvature_shortening(N_s, R, H, rho, E):
+    """½·∫₀^ρ (τ(s) − ε)² ds (module docstring), Gauss–Legendre over s = ρ·u²."""
+    s = rho[:, None] * _U[None, :] ** 2
+    ds = (2.0 * rho)[:, None] * (_U * _W)[None, :]
+    tau = (1e-6 * N_s * np.cos(E) / H)[:, None] * _partial_path(R[:, None], H[:, None], s, np.sin(E)[:, None])
+    mean = np.sum(tau * ds, axis=1) / rho
+    return 0.5 * np.sum((tau - mean[:, None]) ** 2 * ds, axis=1)
 
 
 def correction(N_s, R, rho, elevation, H=None):
@@ -67,14 +99,16 @@ def correction(N_s, R, rho, elevation, H=None):
 
     N_s surface refractivity (N units), R station radius (m), rho slant range (m),
     elevation geometric elevation (rad), H scale height (m; None or 0: the CRPL value from
-    N_s); arrays of equal length. The integrals are taken along the mean ray elevation
-    E + ε₀/2 (ε₀ the first straight-ray bending): the ray leaves at E + ε and arrives
-    near E."""
+    N_s); arrays of equal length. Range: the chord's refractivity less the curvature term;
+    elevation: the straight-ray bending along the mean ray elevation E + ε₀/2."""
     N_s, R, rho, E = (np.asarray(x, float) for x in np.broadcast_arrays(N_s, R, rho, elevation))
     H = np.broadcast_to(crpl_scale_height_m(N_s) if H is None else np.asarray(H, float), N_s.shape)
     H = np.where(H > 0, H, crpl_scale_height_m(N_s))
-    _, bend0 = _straight_ray(N_s, R, H, rho, E)
-    return _straight_ray(N_s, R, H, rho, E + 0.5 * bend0)
+    chord, bend0 = _straight_ray(N_s, R, H, rho, E)
+    shape = N_s.shape
+    flat = [np.atleast_1d(x).reshape(-1) for x in (N_s, R, H, rho, E)]
+    delay = chord - _curvature_shortening(*flat).reshape(shape)
+    return delay, _straight_ray(N_s, R, H, rho, E + 0.5 * bend0)[1]
 
 
 def modifier(kinds, stations, r_ecef, v_ecef, geometry, N_s, R_station, H, rate_step_s: float = 0.5):

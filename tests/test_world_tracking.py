@@ -79,16 +79,18 @@ def test_ray_trace_against_an_ode_integration_of_the_ray(elev_deg, rho_km):
 
 
 def test_estimator_closed_form_against_the_ray_trace():
-    """The estimator's closed form (same profile) leaves ≤ 0.1 % of the bending and ≤ 2.5 % of
-    the delay over the tracked geometry (2–40°, 50–700 km); at 2°, 600 km the CRPL scale
-    height (6.9 km for N_s = 315) instead of the profile's 7.35 km moves the bending 3 %."""
+    """The estimator's closed form (same profile) leaves ≤ 0.1 % of the bending and ≤ 0.3 %
+    (≤ 13 cm) of the delay over the tracked geometry (2–40°, 50–700 km) — measured 0.05 %,
+    0.15 %, 6 cm; the straight ray alone, without the curvature term, leaves 2.1 % (0.92 m:
+    the term is what the bound tests). At 2°, 600 km the CRPL scale height (6.9 km for
+    N_s = 315) instead of the profile's 7.35 km moves the bending 3 %."""
     E = np.radians(np.repeat([2.0, 3.0, 5.0, 10.0, 20.0, 40.0], 4))
     rho = np.tile([50e3, 150e3, 400e3, 700e3], 6)
     d_w, b_w = refraction.trace(np.full(24, R_EARTH), np.full(24, N_S), np.full(24, H), rho, E)
     d_c, b_c = troposphere.correction(N_S, R_EARTH, rho, E, H)
     rel_d, rel_b = np.abs(d_c / d_w - 1), np.abs(b_c / b_w - 1)
-    print(f"\nworst relative delay {rel_d.max():.2e}, bending {rel_b.max():.2e}")
-    assert rel_d.max() < 0.025 and rel_b.max() < 1e-3
+    print(f"\nworst relative delay {rel_d.max():.2e} ({np.abs(d_c - d_w).max():.3f} m), bending {rel_b.max():.2e}")
+    assert rel_d.max() < 0.003 and np.abs(d_c - d_w).max() < 0.13 and rel_b.max() < 1e-3
     _, b_crpl = troposphere.correction(N_S, R_EARTH, 600e3, np.radians(2.0))
     assert 0.02 < b_crpl / refraction.trace([R_EARTH], [N_S], [H], [600e3], [np.radians(2.0)])[1][0] - 1 < 0.06
     assert abs(troposphere.crpl_scale_height_m(315.0) - 6916.0) < 5.0      # Bean & Thayer's relation
