@@ -31,8 +31,8 @@ traces instead, ``sim/sensors/refraction.py``):
   the integral by Gauss–Legendre over s = ρ·u² (nodes where τ changes, near the station).
   The elevation error is the straight-ray ε along the mean ray elevation E + ε₀/2 (ε₀ the
   first bending: the ray leaves at E + ε and meets the target near E). Against the world's
-  ray trace (same profile) this leaves ≤ 0.1 % of the bending and ≤ 0.1 % of the delay
-  over 2–40°, 50–700 km (the straight ray alone at E + ε/2 left 2 % of the delay,
+  ray trace (same profile) this leaves ≤ 0.05 % of the bending and ≤ 0.15 % (6 cm) of the
+  delay over 2–40°, 50–700 km (the straight ray alone at E + ε/2 left 2 % of the delay,
   −0.9 m at 2°, 600 km: the first rows of every pass).
 
 The correction is computed at the geometric elevation of the predicted line of sight.
@@ -101,20 +101,28 @@ def correction(N_s, R, rho, elevation, H=None):
     elevation geometric elevation (rad), H scale height (m; None or 0: the CRPL value from
     N_s); arrays of equal length. Range: the chord's refractivity less the curvature term;
     elevation: the straight-ray bending along the mean ray elevation E + ε₀/2."""
+    delay, curvature, bend = _correction_terms(N_s, R, rho, elevation, H)
+    return delay, bend
+
+
+def _correction_terms(N_s, R, rho, elevation, H):
+    """(delay, its curvature term, bending): the delay is chord − curvature, first and
+    second order in N, so its partial in a relative scale of N is delay − curvature."""
     N_s, R, rho, E = (np.asarray(x, float) for x in np.broadcast_arrays(N_s, R, rho, elevation))
     H = np.broadcast_to(crpl_scale_height_m(N_s) if H is None else np.asarray(H, float), N_s.shape)
     H = np.where(H > 0, H, crpl_scale_height_m(N_s))
     chord, bend0 = _straight_ray(N_s, R, H, rho, E)
     shape = N_s.shape
     flat = [np.atleast_1d(x).reshape(-1) for x in (N_s, R, H, rho, E)]
-    delay = chord - _curvature_shortening(*flat).reshape(shape)
-    return delay, _straight_ray(N_s, R, H, rho, E + 0.5 * bend0)[1]
+    curvature = _curvature_shortening(*flat).reshape(shape)
+    return chord - curvature, curvature, _straight_ray(N_s, R, H, rho, E + 0.5 * bend0)[1]
 
 
 def modifier(kinds, stations, r_ecef, v_ecef, geometry, N_s, R_station, H, rate_step_s: float = 0.5):
     """Per row: the correction to add to h(x) (range: delay; elevation: bending; range rate:
-    the delay's rate, by a central difference over ±``rate_step_s`` along v) and the range
-    correction alone (the partial of a relative refractivity error on range rows).
+    the delay's rate, by a central difference over ±``rate_step_s`` along v), then the
+    partials of a relative refractivity error k·N_s at k = 1 on range and range-rate rows
+    (delay − curvature term: the curvature is second order in N) and on elevation rows.
 
     N_s, R_station, H : (S,) per station. Returns (correction, range part, elevation part)."""
     from estimator import measurements as meas
@@ -125,14 +133,17 @@ def modifier(kinds, stations, r_ecef, v_ecef, geometry, N_s, R_station, H, rate_
     def at(r):
         rho = meas.predict(np.full(n, "range"), stations, r, v_ecef, geometry)
         el = meas.predict(np.full(n, "elevation"), stations, r, v_ecef, geometry)
-        return correction(N_s[stations], R_station[stations], rho, np.maximum(el, 1e-3), H[stations])
+        delay, curvature, bend = _correction_terms(N_s[stations], R_station[stations], rho,
+                                                   np.maximum(el, 1e-3), H[stations])
+        return np.stack([delay, delay - curvature]), bend
 
-    delay, bend = at(r_ecef)
+    (delay, scale_partial), bend = at(r_ecef)
     is_rate = kinds == "range_rate"
     if is_rate.any():
-        ahead = at(r_ecef + rate_step_s * v_ecef)[0]
-        behind = at(r_ecef - rate_step_s * v_ecef)[0]
-        delay = np.where(is_rate, (ahead - behind) / (2.0 * rate_step_s), delay)
-    range_part = np.where((kinds == "range") | is_rate, delay, 0.0)
+        rate = (at(r_ecef + rate_step_s * v_ecef)[0] - at(r_ecef - rate_step_s * v_ecef)[0]) / (2.0 * rate_step_s)
+        delay = np.where(is_rate, rate[0], delay)
+        scale_partial = np.where(is_rate, rate[1], scale_partial)
+    is_range = (kinds == "range") | is_rate
+    range_part = np.where(is_range, delay, 0.0)
     elevation_part = np.where(kinds == "elevation", bend, 0.0)
-    return range_part + elevation_part, range_part, elevation_part
+    return range_part + elevation_part, np.where(is_range, scale_partial, 0.0), elevation_part

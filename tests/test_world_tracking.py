@@ -96,6 +96,23 @@ def test_estimator_closed_form_against_the_ray_trace():
     assert abs(troposphere.crpl_scale_height_m(315.0) - 6916.0) < 5.0      # Bean & Thayer's relation
 
 
+def test_refraction_scale_partial_against_the_ray_trace():
+    """The range partial of a relative refractivity error (the station's refraction-scale
+    state) is delay − curvature term (the curvature is second order in N): against the ray
+    trace's central difference in N_s (±2 %) over 2–40°, 50–700 km it is within 0.30 %
+    (13 cm) — the delay itself as the partial was 1.5 % (0.65 m) off."""
+    E = np.radians(np.repeat([2.0, 3.0, 5.0, 10.0, 20.0, 40.0], 4))
+    rho = np.tile([50e3, 150e3, 400e3, 700e3], 6)
+    trace = [refraction.trace(np.full(24, R_EARTH), np.full(24, N_S * f), np.full(24, H), rho, E)[0]
+             for f in (1.02, 0.98)]
+    reference = (trace[0] - trace[1]) / 0.04
+    delay, curvature, _ = troposphere._correction_terms(np.full(24, N_S), np.full(24, R_EARTH), rho, E,
+                                                        np.full(24, H))
+    rel = np.abs((delay - curvature) / reference - 1)
+    print(f"\nworst relative scale partial {rel.max():.2e}")
+    assert rel.max() < 0.006
+
+
 # ------------------------------------------------------------------ light time
 
 @pytest.fixture(scope="module")
