@@ -58,7 +58,8 @@ def partials(kinds, stations, H_ecef, v_ecef, a_ecef, geometry, tropo_range, tro
 
     H_ecef (R, 6) = ∂h/∂[r_ecef, v_ecef]; v_ecef, a_ecef the Earth-relative velocity and
     acceleration (ECEF); tropo_range / tropo_elevation the closed form's partials in a relative
-    refractivity scale (``troposphere.modifier``; 0 when not modelled); dt_clock (R,) t − t_c, the row's time since the clock epoch (None: 0)."""
+    refractivity scale (``troposphere.modifier``; 0 when not modelled); dt_clock (R,) t − t_c,
+    the row's time since the clock epoch (None: 0)."""
     kinds = np.asarray(kinds, dtype=str)
     R = len(kinds)
     out = np.zeros((R, N_PARAM))

@@ -124,7 +124,8 @@ def modifier(kinds, stations, r_ecef, v_ecef, geometry, N_s, R_station, H, rate_
     partials of a relative refractivity error k·N_s at k = 1 on range and range-rate rows
     (delay − curvature term: the curvature is second order in N) and on elevation rows.
 
-    N_s, R_station, H : (S,) per station. Returns (correction, range part, elevation part)."""
+    N_s, R_station, H : (S,) per station. Returns (correction, range-scale partial,
+    elevation-scale partial) per row."""
     from estimator import measurements as meas
     kinds = np.asarray(kinds, dtype=str)
     stations = np.asarray(stations, int)
