@@ -468,10 +468,11 @@ def test_messages_of_data_files_carry_the_file(tmp_path, capsys):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_second_interrupt_during_shutdown_still_exits_130(sig, tmp_path):
     out = tmp_path / "m.h5"
-    # 200 runs, interrupted after the first: with 8, a loaded machine (CI, two test workers)
-    # let the poll below wake after the short study had finished (exit 0, nothing to interrupt)
-    proc = subprocess.Popen([sys.executable, "-m", "sim.cli", *mc_args(out, 200)], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # a background job of a non-interactive shell inherits SIGINT ignored (as bet then
+    # keeps it, rightly): restore it, or the SIGINT case runs the study to its end, exit 0
+    proc = subprocess.Popen([sys.executable, "-m", "sim.cli", *mc_args(out, 8)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     runs = out.with_name(out.name + ".runs")
     end = time.monotonic() + 300
     while not list(runs.glob("run-*.h5")) and time.monotonic() < end:
