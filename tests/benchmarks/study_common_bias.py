@@ -9,7 +9,8 @@ NEES then splits exactly into |mean w|² (the bias common to the runs) and the s
 around it. For N independent consistent runs the common part is 9/N on average. Printed
 per epoch, BET (smoothed) and forward filter: NEES, bias and spread parts, the direction
 carrying most of the bias (its eigenvalue and its four largest components), and at the
-first epoch each state's mean z² (the a-priori draws)::
+first epoch each state's mean z² (the a-priori draws); and, per epoch, the mean w² of each
+whitened direction (1 for a consistent estimator, standard error √(2/N)), the largest named::
 
     python tests/benchmarks/study_common_bias.py RUN.h5 MC1.h5 [MC2.h5 …] [--epochs 451,600,…]
 
@@ -70,6 +71,11 @@ def main() -> None:
             print(f"  t {tt:.0f} s: NEES {total:.2f} = common bias {bias:.2f} + spread {total - bias:.2f} "
                   f"(sampling alone: {9 / len(Z):.3f}); most bias along λ {lam[top]:.1e} "
                   f"(mean {m[top]:+.2f}): {comp}")
+            w2 = (Wh ** 2).mean(axis=0)                    # per direction: χ²₁ mean 1, s.e. √(2/N)
+            big = int(np.argmax(w2))
+            comp = " ".join(f"{NAMES[i]}{U[i, big]:+.2f}" for i in np.argsort(-np.abs(U[:, big]))[:4])
+            print(f"      largest mean w² {w2[big]:.2f} (s.e. {np.sqrt(2 / len(Z)):.2f}) along λ {lam[big]:.1e}: "
+                  f"{comp}; by ascending λ: " + " ".join(f"{v:.2f}" for v in w2))
 
 
 if __name__ == "__main__":
