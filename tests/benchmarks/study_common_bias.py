@@ -30,6 +30,11 @@ NAMES = [f"{g}{a}" for g in "rvθ" for a in "xyz"]
 GROUPS = {"bet": "smoothed", "filter": "filtered"}
 
 
+def _direction(U: np.ndarray, i: int) -> str:
+    """Whitened direction i by its four largest state components."""
+    return " ".join(f"{NAMES[j]}{U[j, i]:+.2f}" for j in np.argsort(-np.abs(U[:, i]))[:4])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run", help="a single-run file of the scenario (bet run -o RUN.h5): its P")
@@ -67,15 +72,13 @@ def main() -> None:
             m = Wh.mean(axis=0)
             total, bias = float((Wh ** 2).sum(axis=1).mean()), float((m ** 2).sum())
             top = int(np.argmax(m ** 2))
-            comp = " ".join(f"{NAMES[i]}{U[i, top]:+.2f}" for i in np.argsort(-np.abs(U[:, top]))[:4])
             print(f"  t {tt:.0f} s: NEES {total:.2f} = common bias {bias:.2f} + spread {total - bias:.2f} "
                   f"(sampling alone: {9 / len(Z):.3f}); most bias along λ {lam[top]:.1e} "
-                  f"(mean {m[top]:+.2f}): {comp}")
+                  f"(mean {m[top]:+.2f}): {_direction(U, top)}")
             w2 = (Wh ** 2).mean(axis=0)                    # per direction: χ²₁ mean 1, s.e. √(2/N)
             big = int(np.argmax(w2))
-            comp = " ".join(f"{NAMES[i]}{U[i, big]:+.2f}" for i in np.argsort(-np.abs(U[:, big]))[:4])
             print(f"      largest mean w² {w2[big]:.2f} (s.e. {np.sqrt(2 / len(Z)):.2f}) along λ {lam[big]:.1e}: "
-                  f"{comp}; by ascending λ: " + " ".join(f"{v:.2f}" for v in w2))
+                  f"{_direction(U, big)}; by ascending λ: " + " ".join(f"{v:.2f}" for v in w2))
 
 
 if __name__ == "__main__":

@@ -18,12 +18,13 @@ import tempfile
 import time
 from pathlib import Path
 
-OFF = ["sensors.tracking.light_time=false", "sensors.tracking.troposphere=false",
-       "sensors.tracking.station_survey_sigma_m=0", "sensors.tracking.clock_offset_sigma_ms=0",
-       "sensors.tracking.angle_bias_sigma_mrad=0"]
+from checkout_path import ROOT  # this checkout first on sys.path; the runs use its sim too
+from sim.sensors.tracking import EFFECTS_OFF
+
+OFF = [f"sensors.tracking.{key}={str(value).lower()}" for key, value in EFFECTS_OFF.items()]
 
 CASES = [
-    ("every one", "off (all five `sensors.tracking` switches off)", OFF),
+    ("every one", "off (every `sensors.tracking` effect switch off)", OFF),
     ("every one", "**on, modelled / estimated (the default)**", []),
     ("every one", "on, station parameters considered", ["estimate.station_parameters=consider"]),
     ("light time", "off", ["sensors.tracking.light_time=false"]),
@@ -43,7 +44,7 @@ def run_case(scenario: str, seed: int, sets: list[str], workdir: Path) -> dict:
     out = workdir / "run.h5"
     cmd = [sys.executable, "-m", "sim.cli", "run", scenario, "-o", str(out), "--json",
            "--set", f"seed={seed}"] + [a for s in sets for a in ("--set", s)]
-    done = subprocess.run(cmd, capture_output=True, text=True)
+    done = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     if done.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)}: exit {done.returncode}: {done.stderr.strip().splitlines()[-1:]}")
     out.unlink(missing_ok=True)
@@ -53,9 +54,9 @@ def run_case(scenario: str, seed: int, sets: list[str], workdir: Path) -> dict:
 def row(effect: str, case: str, sets: list[str], s: dict) -> str:
     b = s["bet"]
     r = s["residuals"]
-    sets_text = " ".join(f"`{x}`" for x in sets) if sets and sets is not OFF else ("`EFFECTS_OFF`" if sets else "")
+    sets_text = "`EFFECTS_OFF`" if sets is OFF else " ".join(f"`{x}`" for x in sets)
     flag = "" if s["converged"] else ", not converged"
-    return (f"| {effect} | {case}{' (' + sets_text + ')' if sets_text else ''} | "
+    return (f"| {effect} | {case}{f' ({sets_text})' if sets_text else ''} | "
             f"{b['tracked_pos_rms_m']:.2f} m (σ {b['tracked_sigma_pos_rms_m']:.2f}) | "
             f"{100 * b['tracked_vel_rms_mps']:.2f} cm/s | {b['tracked_att_rms_arcsec']:.1f}″ | "
             f"{b['pos_rms_m']:.1f} m | {100 * b['vel_rms_mps']:.2f} cm/s | {b['att_rms_arcsec']:.1f}″ | "
@@ -67,12 +68,13 @@ def main(argv=None) -> None:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--scenario", default="scenarios/sts1_nominal.yaml")
     a = p.parse_args(argv)
+    scenario = str(Path(a.scenario).resolve())       # as given, from the caller's folder
     print("| effect | case (`--set`) | tracked pos (formal σ) | vel | att | whole pos | vel | att | rows accepted |")
     print("|---|---|---|---|---|---|---|---|---|")
     start = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         for effect, case, sets in CASES:
-            print(row(effect, case, sets, run_case(a.scenario, a.seed, sets, Path(tmp))), flush=True)
+            print(row(effect, case, sets, run_case(scenario, a.seed, sets, Path(tmp))), flush=True)
     print(f"\n{len(CASES)} runs, {time.perf_counter() - start:.0f} s wall")
 
 
