@@ -8,7 +8,9 @@ filter would, :func:`forward_pass`) and
 its ``rts_smoother`` backward; the smoothed correction at t0 moves the formulation's point
 by a damped Gauss–Newton step on the MAP cost (:func:`map_cost`: prior + measurement
 terms; Bell 1994, the iterated Kalman smoother as Gauss–Newton; backtracking line search,
-Nocedal & Wright §3.1), re-linearize, until the correction is far below its σ.
+Nocedal & Wright §3.1), re-linearize, until the correction is far below its σ. Far from the solution the passes run
+on the measurement epochs only (:func:`reduced_grid`); once a step was in the linear regime
+the next pass runs on every epoch and, when it converges, is the result.
 """
 
 from __future__ import annotations
@@ -78,17 +80,20 @@ def iterate(problem: Problem, P0: np.ndarray, Qs: np.ndarray, sigma: np.ndarray,
     P0_diag = np.diag(P0)
     point = problem.start
     state = problem.nominal_at(point, None)
+    ratio = np.inf
     for iteration in range(1, options.max_iterations + 1):
         Fs, y_pre, H = problem.linearize(state, point)
         x0 = problem.prior_offset(point)
-        # the measurement epochs only (the same t0 correction, half the epochs on a tracked
-        # arc); the last iteration is filtered and smoothed again on every epoch below
-        Fr, Qr, row_r = reduced_grid(Fs, Qs, row_epoch)
-        kf, Xs, Ps, innov, nis, accepted, reason = forward_pass(x0, P0, Fr, Qr, y_pre, H, sigma, row_r,
-                                                                postfit_reject, options, position_states,
-                                                                consider=problem.consider)
+        # far from the solution: the measurement epochs only (the same t0 correction, half
+        # the epochs on a tracked arc). After a step in the linear regime this pass is
+        # likely the last: every epoch, so that it is the result (not run again below)
+        full_grid = ratio < LINEAR_REGIME_SIGMA
+        Fr, Qr, row_r = (Fs, Qs, row_epoch) if full_grid else reduced_grid(Fs, Qs, row_epoch)
+        passes = forward_pass(x0, P0, Fr, Qr, y_pre, H, sigma, row_r, postfit_reject, options,
+                              position_states, consider=problem.consider)
+        kf, Xs, Ps, innov, nis, accepted, reason = passes
         xs, Pss, _, _ = kf.rts_smoother(Xs, Ps, Fr, Qr)
-        dx0 = xs[0, :, 0]
+        dx0 = xs[0, :, 0].copy()
         dx0[problem.consider] = 0.0          # considered: never corrected (the smoother keeps them too)
         ratio = float(np.max(np.abs(dx0) / np.sqrt(np.diag(Pss[0]))))
         postfit = y_pre - np.einsum("ri,ri->r", H, xs[row_r, :, 0])
@@ -123,11 +128,13 @@ def iterate(problem: Problem, P0: np.ndarray, Qs: np.ndarray, sigma: np.ndarray,
         postfit_reject = np.abs(postfit) > options.gate_sigma * sigma
         postfit_reject &= accepted | (reason == "post-fit")
     # the result on every epoch: the last iteration's linearization and post-fit flags (the
-    # loop only changes those after a step, never after its last pass)
-    kf, Xs, Ps, innov, nis, accepted, reason = forward_pass(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch,
-                                                            postfit_reject, options, position_states,
-                                                            consider=problem.consider)
-    xs, Pss, _, _ = kf.rts_smoother(Xs, Ps, Fs, Qs)
+    # loop only changes those after a step, never after its last pass) — that pass itself
+    # when it ran on every epoch
+    if not full_grid:
+        kf, Xs, Ps, innov, nis, accepted, reason = forward_pass(x0, P0, Fs, Qs, y_pre, H, sigma, row_epoch,
+                                                                postfit_reject, options, position_states,
+                                                                consider=problem.consider)
+        xs, Pss, _, _ = kf.rts_smoother(Xs, Ps, Fs, Qs)
     xs[0, problem.consider, 0] = 0.0
     postfit = y_pre - np.einsum("ri,ri->r", H, xs[row_epoch, :, 0])
     return IterationResult(point, state, Xs, Ps, xs, Pss, innov, nis, postfit, accepted, reason,
@@ -139,16 +146,42 @@ def reduced_grid(Fs: np.ndarray, Qs: np.ndarray, row_epoch: np.ndarray):
     epochs between (Φ ← Φ_e Φ, Q ← Φ_e Q Φ_eᵀ + Q_e), the rows' epochs renumbered — the same
     filtered states at the kept epochs and the same smoothed t0 (no row between them to
     tell the two apart; the RTS recursion over a composed interval is the recursion over
-    its parts). Returns (Φ, Q, row epoch) on the kept epochs."""
+    its parts). Returns (Φ, Q, row epoch) on the kept epochs.
+
+    The composition runs on the states that move between the kept epochs (:func:`moving_states`):
+    a constant state's Φ row is the identity row and its Q row zero, so a product's rows
+    there stay the identity's and only the moving rows are multiplied."""
     keep = np.unique(np.concatenate([[0], row_epoch]))
     Fr, Qr = Fs[keep], Qs[keep]
-    for k in np.flatnonzero(np.diff(keep) > 1) + 1:
-        F, Q = Fs[keep[k - 1] + 1], Qs[keep[k - 1] + 1]
-        for e in range(keep[k - 1] + 2, keep[k] + 1):
-            F = Fs[e] @ F
-            Q = Fs[e] @ Q @ Fs[e].T + Qs[e]
-        Fr[k], Qr[k] = F, Q
+    gaps = [k for k in np.flatnonzero(np.diff(keep) > 1) + 1]
+    if not gaps:
+        return Fr, Qr, np.searchsorted(keep, row_epoch)
+    between = np.concatenate([np.arange(keep[k - 1] + 1, keep[k] + 1) for k in gaps])
+    m = moving_states(Fs[between], Qs[between])
+    mm = np.ix_(m, m)
+    for k in gaps:
+        first = keep[k - 1] + 1
+        F, Q = Fs[first][m], Qs[first][mm]          # the moving rows of Φ (all columns); Q's block
+        for e in range(first + 1, keep[k] + 1):
+            F_e = Fs[e][m]
+            F_mm = F_e[:, m]
+            F_next = F_mm @ F
+            F_next += F_e
+            F_next[:, m] -= F_mm          # Φ_e's moving rows times [F; identity rows elsewhere]
+            F = F_next
+            Q = F_mm @ Q @ F_mm.T + Qs[e][mm]
+        Fr[k][m] = F
+        Qr[k][mm] = Q
     return Fr, Qr, np.searchsorted(keep, row_epoch)
+
+
+def moving_states(Fs: np.ndarray, Qs: np.ndarray) -> np.ndarray:
+    """The states whose Φ row is not the identity row, or whose Q row is not zero, at some
+    epoch of ``Fs`` / ``Qs`` (E, n, n): the ones a composition of these transitions moves."""
+    n = Fs.shape[1]
+    off = Fs != np.eye(n)
+    moving = off.any(axis=(0, 2)) | (Qs != 0).any(axis=(0, 2)) | (Qs != 0).any(axis=(0, 1))
+    return np.flatnonzero(moving)
 
 
 LINE_SEARCH_STEPS = (1.0, 0.5, 0.25, 0.125, 0.0625, 0.03125)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimator.iteration import LINEAR_REGIME_SIGMA
+from estimator.iteration import LINEAR_REGIME_SIGMA, reduced_grid
 from sim.runner import run
 from test_estimator import OWN_WORLD, variant
 
@@ -100,3 +100,30 @@ def test_cost_never_increases_and_is_recorded(near, default):
             if a["rows_in_cost"] == b["rows_in_cost"]:
                 assert b["cost"] == pytest.approx(a["cost_after_step"], rel=1e-9)
         assert h[-1]["max_correction_sigma"] < 0.01
+
+
+def test_reduced_grid_is_the_dense_composition_of_the_epochs_between():
+    """The composed Φ and Q of :func:`reduced_grid` (moving rows only) against the dense
+    products Φ_e…Φ_1 and Φ_e Q Φ_eᵀ + Q_e written here, on transitions where some states
+    are constant (identity rows, zero Q) and others move, with gaps of 1 to 6 epochs."""
+    rng = np.random.default_rng(3)
+    E, n = 40, 8
+    moving = [0, 1, 2, 5]
+    Fs = np.tile(np.eye(n), (E, 1, 1))
+    Qs = np.zeros((E, n, n))
+    for e in range(E):
+        Fs[e][moving] += 0.1 * rng.standard_normal((len(moving), n))
+        G = rng.standard_normal((len(moving), 2))
+        Qs[e][np.ix_(moving, moving)] = 0.01 * G @ G.T
+    row_epoch = np.array([3, 3, 4, 10, 11, 11, 17, 30, 31, 39])
+    Fr, Qr, row_r = reduced_grid(Fs, Qs, row_epoch)
+    keep = np.unique(np.concatenate([[0], row_epoch]))
+    assert np.array_equal(keep[row_r], row_epoch)
+    for k in range(1, len(keep)):
+        F, Q = np.eye(n), np.zeros((n, n))
+        for e in range(keep[k - 1] + 1, keep[k] + 1):
+            F = Fs[e] @ F
+            Q = Fs[e] @ Q @ Fs[e].T + Qs[e]
+        assert np.allclose(Fr[k], F, rtol=0, atol=1e-13), k
+        assert np.allclose(Qr[k], Q, rtol=0, atol=1e-14), k
+    assert np.array_equal(Fr[0], Fs[0])
