@@ -119,7 +119,7 @@ def main() -> None:
             row = study(args.scenario, n, out, args.workers, args.parent_only, args.rss_every)
             rows.append((n, row))
             for runs, rss in row["rss_trace"]:
-                print(f"  {runs:6d} runs of this study: parent RSS {rss / 2 ** 20:8.1f} MB", flush=True)
+                print(f"  {runs:6d} runs committed by this call: parent RSS {rss / 2 ** 20:8.1f} MB", flush=True)
             t = row["timing"]
             print(f"N = {n:6d}: parent max RSS {row['max_rss_kb'] / 1024:8.1f} MB   "
                   f"{row['bytes'] / n / 1e6:6.3f} MB per run ({row['bytes'] / 1e6:.1f} MB)   "
@@ -134,7 +134,7 @@ def main() -> None:
         (r0, m0), (r1, m1) = trace[len(trace) // 2], trace[-1]
         late = (m1 - m0) / 2 ** 20 / (r1 - r0)
         at_max = b["max_rss_kb"] / 1024 + max(late, 0.0) * (MAX_RUNS - n1)
-        print(f"late slope ({r0}–{r1} runs of the N = {n1} study): {late * 1e3:+.1f} MB per 1,000 runs, "
+        print(f"late slope (commits {r0}–{r1} of the N = {n1} call): {late * 1e3:+.1f} MB per 1,000 runs, "
               f"{at_max:.0f} MB at N = {MAX_RUNS:,} (goal ≤ 1 GB at any N: {'met' if at_max <= 1024 else 'NOT met'})")
     if n1 == n0:
         return
