@@ -145,3 +145,18 @@ def sts1_mc2(tmp_path_factory):
         return d / "mc.h5"
     path = once(tmp_path_factory, "sts1_mc2", make)
     yield from guarded(path, path)
+
+
+LONGEST_FILES = ("test_montecarlo.py", "test_regression.py", "test_estimator.py", "test_report_page.py",
+                 "test_reliability.py", "test_consistency_power.py", "test_flight_data.py", "test_sweep.py")
+"""The test files that take longest (``pytest --durations=60``, 2026-12-25: 140 to 40 s of
+work each), in that order."""
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """The longest files first (longest-processing-time-first): under ``-n 2 --dist loadfile``
+    the workers take files in this order, so the short ones fill the end and both workers
+    finish together instead of one idling while the other runs a long file it got last.
+    The order within a file, and among the other files, is kept."""
+    rank = {name: i for i, name in enumerate(LONGEST_FILES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
