@@ -729,12 +729,10 @@ def _result(options, layout, inputs, epoch_index, sol, residuals, calibration) -
     def history_of(X, P) -> StateHistory:
         full_x = np.zeros((E, full_n))
         full_x[:, idx] = X[:, :, 0]
-        full_P = np.zeros((E, full_n, full_n))
-        full_P[:, idx[:, None], idx[None, :]] = P
         R_b = Rotation.from_rotvec(full_x[:, 6:9]) * R_nom
         return StateHistory(r_m50=nominal.r[epoch_index] + full_x[:, 0:3],
                             v_m50=nominal.v[epoch_index] + full_x[:, 3:6],
-                            q_m50_body=R_b.as_quat(scalar_first=True), P=full_P[:, :N_NAV, :N_NAV].copy())
+                            q_m50_body=R_b.as_quat(scalar_first=True), P=StateHistory.navigation_block(P, idx))
 
     smoothed = history_of(sol.xs, sol.Pss)
     filtered = history_of(sol.Xs, sol.Ps)

@@ -39,6 +39,16 @@ class StateHistory:
     q_m50_body: np.ndarray
     P: np.ndarray
 
+    @staticmethod
+    def navigation_block(P: np.ndarray, full_index: np.ndarray) -> np.ndarray:
+        """(E, 9, 9) the [δr, δv, δθ] block of per-epoch covariances ``P`` (E, n, n) on a
+        filter's active states, ``full_index`` each active state's place in its full layout
+        (the navigation states first, 0–8; inactive ones zero)."""
+        nav = np.flatnonzero(full_index < 9)
+        out = np.zeros((len(P), 9, 9))
+        out[:, full_index[nav][:, None], full_index[nav][None, :]] = P[:, nav[:, None], nav[None, :]]
+        return out
+
     def sigma(self, group: str) -> np.ndarray:
         """Per-axis 1σ (E, 3) of ``"pos"``, ``"vel"`` or ``"att"``."""
         k = {"pos": 0, "vel": 3, "att": 6}[group]

@@ -748,10 +748,8 @@ def _result(options, layout, nominal, inputs, epoch_index, Xs, Ps, xs, Pss, term
     def history_of(X, P) -> StateHistory:
         full_x = np.zeros((E, full_n))
         full_x[:, idx] = X[:, :, 0]
-        full_P = np.zeros((E, full_n, full_n))
-        full_P[:, idx[:, None], idx[None, :]] = P
         R_b = Rotation.from_rotvec(full_x[:, 6:9]) * R_nom
-        Pn = full_P[:, :N_NAV, :N_NAV].copy()
+        Pn = StateHistory.navigation_block(P, idx)
         Pn[:, 3:6, 3:6] += sig_q ** 2 * np.eye(3)
         C = R_b.as_matrix()
         Pn[:, 6:9, 6:9] += C @ W_body @ np.transpose(C, (0, 2, 1))
