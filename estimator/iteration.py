@@ -8,9 +8,10 @@ filter would, :func:`forward_pass`) and
 its ``rts_smoother`` backward; the smoothed correction at t0 moves the formulation's point
 by a damped Gauss–Newton step on the MAP cost (:func:`map_cost`: prior + measurement
 terms; Bell 1994, the iterated Kalman smoother as Gauss–Newton; backtracking line search,
-Nocedal & Wright §3.1), re-linearize, until the correction is far below its σ. Far from the solution the passes run
-on the measurement epochs only (:func:`reduced_grid`); once a step was in the linear regime
-the next pass runs on every epoch and, when it converges, is the result.
+Nocedal & Wright §3.1), re-linearize, until the correction is far below its σ. Far from
+the solution the passes run on the measurement epochs only (:func:`reduced_grid`); once a
+step was in the linear regime the next pass runs on every epoch and, when it converges, is
+the result.
 """
 
 from __future__ import annotations
@@ -89,9 +90,9 @@ def iterate(problem: Problem, P0: np.ndarray, Qs: np.ndarray, sigma: np.ndarray,
         # likely the last: every epoch, so that it is the result (not run again below)
         full_grid = ratio < LINEAR_REGIME_SIGMA
         Fr, Qr, row_r = (Fs, Qs, row_epoch) if full_grid else reduced_grid(Fs, Qs, row_epoch)
-        passes = forward_pass(x0, P0, Fr, Qr, y_pre, H, sigma, row_r, postfit_reject, options,
-                              position_states, consider=problem.consider)
-        kf, Xs, Ps, innov, nis, accepted, reason = passes
+        kf, Xs, Ps, innov, nis, accepted, reason = forward_pass(x0, P0, Fr, Qr, y_pre, H, sigma, row_r,
+                                                                postfit_reject, options, position_states,
+                                                                consider=problem.consider)
         xs, Pss, _, _ = kf.rts_smoother(Xs, Ps, Fr, Qr)
         dx0 = xs[0, :, 0].copy()
         dx0[problem.consider] = 0.0          # considered: never corrected (the smoother keeps them too)
@@ -153,7 +154,7 @@ def reduced_grid(Fs: np.ndarray, Qs: np.ndarray, row_epoch: np.ndarray):
     there stay the identity's and only the moving rows are multiplied."""
     keep = np.unique(np.concatenate([[0], row_epoch]))
     Fr, Qr = Fs[keep], Qs[keep]
-    gaps = [k for k in np.flatnonzero(np.diff(keep) > 1) + 1]
+    gaps = (np.flatnonzero(np.diff(keep) > 1) + 1).tolist()
     if not gaps:
         return Fr, Qr, np.searchsorted(keep, row_epoch)
     between = np.concatenate([np.arange(keep[k - 1] + 1, keep[k] + 1) for k in gaps])

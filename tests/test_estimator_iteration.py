@@ -105,7 +105,7 @@ def test_cost_never_increases_and_is_recorded(near, default):
 def test_reduced_grid_is_the_dense_composition_of_the_epochs_between():
     """The composed Φ and Q of :func:`reduced_grid` (moving rows only) against the dense
     products Φ_e…Φ_1 and Φ_e Q Φ_eᵀ + Q_e written here, on transitions where some states
-    are constant (identity rows, zero Q) and others move, with gaps of 1 to 6 epochs."""
+    are constant (identity rows, zero Q) and others move, with gaps of 1 to 13 epochs."""
     rng = np.random.default_rng(3)
     E, n = 40, 8
     moving = [0, 1, 2, 5]
