@@ -94,18 +94,25 @@ def verdict(ok: bool) -> str:
     return "met" if ok else "NOT met"
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("scenario", nargs="?", type=Path, default=DEFAULT)
-    parser.add_argument("--repeat", type=int, default=3)
-    args = parser.parse_args()
-    scenario = load_scenario(args.scenario)
+def estimate_inputs(path: Path):
+    """What ``estimator.filter.estimate`` takes for the scenario at ``path``, built as
+    ``sim.runner.run`` builds it: (scenario, truth, sensors, strapdown data, options,
+    initial state, frames)."""
+    scenario = load_scenario(path)
     truth = fly(scenario)
     sensors = sense(scenario, truth)
     sd = preprocess(sensors.imu, scenario.preprocess).strapdown
     options = estimator_options(scenario)
     initial = initial_state(truth, float(sd.t[0]), options, scenario.seed)
-    frames = EarthFrames(scenario.epoch_utc, scenario.dut1_s)
+    return scenario, truth, sensors, sd, options, initial, EarthFrames(scenario.epoch_utc, scenario.dut1_s)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenario", nargs="?", type=Path, default=DEFAULT)
+    parser.add_argument("--repeat", type=int, default=3)
+    args = parser.parse_args()
+    scenario, truth, sensors, sd, options, initial, frames = estimate_inputs(args.scenario)
     n_steps = len(truth.t) - 1
 
     def run_estimate():

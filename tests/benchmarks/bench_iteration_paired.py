@@ -2,7 +2,7 @@
 process on the same sts1_nominal inputs (the iteration's own speed, free of the machine's drift
 between processes).
 
-Flies the scenario once, senses and preprocesses it as ``bench_estimate.py`` does; loads
+Flies the scenario once, senses and preprocesses it (``bench_estimate.estimate_inputs``); loads
 ``estimator/iteration.py`` of REV (``git show REV:estimator/iteration.py``) as a module of its
 own; then alternates ``estimator.filter.estimate`` with each ``iterate`` swapped in, ``--pairs``
 times, and prints the process time of each, the per-pair ratio and its median, and whether the
@@ -29,14 +29,7 @@ import checkout_path  # noqa: F401,E402  (this checkout first on sys.path)
 import numpy as np  # noqa: E402
 
 import estimator.filter as filt  # noqa: E402
-from estimator.frames import EarthFrames  # noqa: E402
-from estimator.preprocess import preprocess  # noqa: E402
-from sim.estimation import estimator_options, initial_state  # noqa: E402
-from sim.scenario import load_scenario  # noqa: E402
-from sim.sensors import sense  # noqa: E402
-from sim.truth import fly  # noqa: E402
-
-DEFAULT = HERE.parents[1] / "scenarios" / "sts1_nominal.yaml"
+from bench_estimate import DEFAULT, estimate_inputs  # noqa: E402
 
 
 def revision_iterate(rev: str, folder: Path):
@@ -60,13 +53,7 @@ def main() -> None:
     parser.add_argument("--rev", default="HEAD~1", help="the revision whose iteration is the reference")
     parser.add_argument("--pairs", type=int, default=6)
     args = parser.parse_args()
-    scenario = load_scenario(args.scenario)
-    truth = fly(scenario)
-    sensors = sense(scenario, truth)
-    sd = preprocess(sensors.imu, scenario.preprocess).strapdown
-    options = estimator_options(scenario)
-    initial = initial_state(truth, float(sd.t[0]), options, scenario.seed)
-    frames = EarthFrames(scenario.epoch_utc, scenario.dut1_s)
+    _, _, sensors, sd, options, initial, frames = estimate_inputs(args.scenario)
     with tempfile.TemporaryDirectory() as tmp:
         variants = {"this checkout": filt.iterate, f"at {args.rev}": revision_iterate(args.rev, Path(tmp))}
 
