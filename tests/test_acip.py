@@ -13,10 +13,11 @@ from scipy.spatial.transform import Rotation
 
 from estimator.acip import AcipCalibration, TriadCalibration, correct, difference, thin
 from estimator.errors import InputError
-from estimator.records import AcipData, StrapdownData
+from estimator.records import AcipData, StrapdownData, sample_words
 from sim.sensors import SensorSettings
 from sim.sensors.acip import G0, AcipSettings, StructuralMode, calibration_from_errors, draw_calibration, simulate
 from sim.truth import Truth
+from words import within_words, word_spacing
 
 OFF = dict(rate_bias_sigma_pct_fs=0.0, accel_bias_sigma_pct_fs=0.0, rate_scale_factor_sigma_ppm=0.0,
            accel_scale_factor_sigma_ppm=0.0, rate_misalignment_sigma_arcsec=0.0,
@@ -63,13 +64,14 @@ def test_all_terms_zero_reproduces_truth(truth):
     data, err = run(AcipSettings(**OFF), truth, None, seed())
     assert np.allclose(np.diff(data.t), 1 / 170.0, rtol=0, atol=1e-12)
     w, f = truth_at(truth, data.t)
-    assert np.array_equal(data.w_body, w) and np.array_equal(data.f_body, f)
+    # the output words (records.SAMPLE_WORD) of the interpolated truth
+    assert np.array_equal(data.w_body, sample_words(w)) and np.array_equal(data.f_body, sample_words(f))
     # every 0.1 s the 170 Hz and 120 Hz clocks meet: there the output is the truth sample
     i_acip = np.arange(0, len(data.t), 17)
     i_truth = np.arange(0, len(truth.t), 12)[:len(i_acip)]
     assert np.allclose(data.t[i_acip], truth.t[i_truth], atol=1e-9)
-    assert np.max(np.abs(data.w_body[i_acip] - truth.w_body[i_truth])) < 1e-15
-    assert np.max(np.abs(data.f_body[i_acip] - truth.f_body[i_truth])) < 1e-13
+    assert within_words(data.w_body[i_acip], truth.w_body[i_truth], 1e-15)
+    assert within_words(data.f_body[i_acip], truth.f_body[i_truth], 1e-13)
     assert err["saturated_samples"] == 0
 
 
@@ -77,8 +79,8 @@ def test_bias_alone_recovered_and_sized_by_full_scale(truth):
     s = AcipSettings(**{**OFF, "rate_bias_sigma_pct_fs": 1.0, "accel_bias_sigma_pct_fs": 1.0})
     data, err = run(s, truth, None, seed())
     w, f = truth_at(truth, data.t)
-    assert np.allclose((data.w_body - w).mean(axis=0), err["rate_bias"], rtol=0, atol=1e-15)
-    assert np.allclose((data.f_body - f).mean(axis=0), err["accel_bias"], rtol=0, atol=1e-12)
+    assert within_words(data.w_body, w + err["rate_bias"], 1e-15)       # sample by sample
+    assert within_words(data.f_body, f + err["accel_bias"], 1e-12)
     assert np.all(np.abs(err["rate_bias"]) > 0) and np.all(np.abs(err["accel_bias"]) > 0)
     # the 1σ is 1 % of each axis' full scale: check over many draws (within 5 %)
     rng = np.random.default_rng(1)
@@ -96,8 +98,11 @@ def test_scale_factor_alone_recovered(truth):
     w, f = truth_at(truth, data.t)
     k_w = np.sum(w * (data.w_body - w), axis=0) / np.sum(w * w, axis=0)
     k_f = np.sum(f * (data.f_body - f), axis=0) / np.sum(f * f, axis=0)
-    assert np.allclose(k_w, err["rate_scale_factor"], rtol=1e-9, atol=1e-12)
-    assert np.allclose(k_f, err["accel_scale_factor"], rtol=1e-9, atol=1e-12)
+    # the words' rounding (6e-8 of a sample) moves the fitted k by up to 6e-10 (measured)
+    assert np.allclose(k_w, err["rate_scale_factor"], rtol=0, atol=1e-9)
+    assert np.allclose(k_f, err["accel_scale_factor"], rtol=0, atol=1e-9)
+    assert within_words(data.w_body, (1.0 + err["rate_scale_factor"]) * w, 1e-15)   # sample by sample
+    assert within_words(data.f_body, (1.0 + err["accel_scale_factor"]) * f, 1e-13)
     assert np.all(np.abs(err["rate_scale_factor"]) > 1e-6)
 
 
@@ -139,7 +144,7 @@ def test_structural_mode_frequency_and_rms(truth):
     peak = freq[np.argmax(psd)]
     assert abs(peak - 8.8) < 0.1, peak
     # the untouched channels stay clean
-    assert np.max(np.abs(data.f_body[:, 0] - f[:, 0])) == 0.0
+    assert np.array_equal(data.f_body[:, 0], sample_words(f[:, 0]))
 
 
 def test_default_package_modes_in_spectrum_and_noisier_than_imu(truth):
@@ -180,7 +185,7 @@ def test_same_seed_identical_different_seed_differs(truth):
 def test_saturation_clips_at_full_scale(truth):
     s = AcipSettings(**{**OFF, "accel_full_scale_g": (1.0, 0.5, 1.0)})
     data, err = run(s, truth, None, seed())
-    assert np.max(np.abs(data.f_body[:, 2])) == pytest.approx(1.0 * G0, abs=1e-12)
+    assert np.max(np.abs(data.f_body[:, 2])) == sample_words(1.0 * G0)
     assert err["saturated_samples"] > 0
     _, err = run(s.model_copy(update={"saturate": False}), truth, None, seed())
     assert err["saturated_samples"] == 0
@@ -193,8 +198,9 @@ def test_known_calibration_removes_constant_errors(truth):
     data, err = run(s, truth, None, seed())
     fixed = correct(data, calibration_from_errors(err))
     w, f = truth_at(truth, data.t)
-    assert np.max(np.abs(fixed.w_body - w)) < 1e-15
-    assert np.max(np.abs(fixed.f_body - f)) < 1e-13
+    # up to the words: the output's and the input's (mixed across axes by the 1000″ rotation)
+    assert within_words(fixed.w_body, w, word_spacing(np.abs(w).max(axis=1, keepdims=True)) + 1e-15)
+    assert within_words(fixed.f_body, f, word_spacing(np.abs(f).max(axis=1, keepdims=True)) + 1e-13)
     assert np.max(np.abs(data.f_body - f)) > 1e-3        # it was wrong before
 
 
