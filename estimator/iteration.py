@@ -82,13 +82,15 @@ def iterate(problem: Problem, P0: np.ndarray, Qs: np.ndarray, sigma: np.ndarray,
     point = problem.start
     state = problem.nominal_at(point, None)
     ratio = np.inf
+    linear_step = False
     for iteration in range(1, options.max_iterations + 1):
         Fs, y_pre, H = problem.linearize(state, point)
         x0 = problem.prior_offset(point)
         # far from the solution: the measurement epochs only (the same t0 correction, half
         # the epochs on a tracked arc). After a step in the linear regime this pass is
         # likely the last: every epoch, so that it is the result (not run again below)
-        full_grid = ratio < LINEAR_REGIME_SIGMA
+        full_grid = ratio < LINEAR_REGIME_SIGMA or linear_step
+        linear_step = False
         Fr, Qr, row_r = (Fs, Qs, row_epoch) if full_grid else reduced_grid(Fs, Qs, row_epoch)
         kf, Xs, Ps, innov, nis, accepted, reason = forward_pass(x0, P0, Fr, Qr, y_pre, H, sigma, row_r,
                                                                 postfit_reject, options, position_states,
@@ -111,15 +113,22 @@ def iterate(problem: Problem, P0: np.ndarray, Qs: np.ndarray, sigma: np.ndarray,
         for alpha in LINE_SEARCH_STEPS:
             trial = problem.moved(point, alpha * dx0)
             trial_state = problem.nominal_at(trial, state)
-            trial_cost = map_cost(problem.prior_offset(trial), P0_diag, problem.residuals(trial_state, trial),
-                                  sigma, in_cost)
+            trial_residuals = problem.residuals(trial_state, trial)
+            trial_cost = map_cost(problem.prior_offset(trial), P0_diag, trial_residuals, sigma, in_cost)
             if trial_cost <= cost:
                 break
-            if ratio < LINEAR_REGIME_SIGMA:
-                # within the linear regime the full step (this first trial) is the
-                # smoother's solution; the noise-free cost is not its objective (below)
-                step["undamped"] = True
-                break
+            if alpha == LINE_SEARCH_STEPS[0]:
+                # in the linear regime the full step (this first trial) is the smoother's
+                # solution; the noise-free cost is not its objective (below)
+                linear = ratio < LINEAR_REGIME_SIGMA
+                if not linear:
+                    step["linearization_error_sigma"] = linearization_error(
+                        Fs, y_pre, H, row_epoch, dx0, trial_residuals, sigma, in_cost)
+                    linear = step["linearization_error_sigma"] <= LINEARIZATION_TOLERANCE_SIGMA
+                if linear:
+                    step["undamped"] = True
+                    linear_step = True
+                    break
         else:
             step["step"] = 0.0
             break        # no step lowers the cost: stop (not converged) rather than climb
@@ -195,8 +204,33 @@ process noise along it; the smoother's estimate with process-noise states (the
 Gauss–Markov drift, the accelerometer's velocity random walk) minimizes the cost with the
 noise in it, so near the solution its full step may raise the noise-free cost (measured:
 75 of 100 default-world runs stopped unconverged at a 0.2–0.4σ correction before this).
-The line search is kept where it matters — far from the solution, where the linearization
-is off."""
+Nor is it the objective of a Schmidt filter (consider parameters): its estimate weighs the
+rows the considered biases correlate less than the cost does. The line search is kept
+where it matters — far from the solution, where the linearization is off."""
+
+LINEARIZATION_TOLERANCE_SIGMA = 0.1
+"""A larger step the cost refuses is taken whole, too, when it is measured to be in the
+linear regime: the nominal it leads to reproduces the linearization's prediction
+y − H·Φ(t, t0)·δx₀ of every residual in the cost to within this fraction of the row's σ
+(:func:`linearization_error`; ``linearization_error_sigma`` in the history). Then the
+step is the linear estimator's own solution. Measured on sts1_nominal with
+``station_parameters: consider``: the 3.4σ Schmidt step has a 0.073σ error and raises the
+noise-free cost 16,354 → 19,292 (the linear model predicts 19,421); the step before it, 47σ,
+has 5.0σ."""
+
+
+def linearization_error(Fs: np.ndarray, y_pre: np.ndarray, H: np.ndarray, row_epoch: np.ndarray,
+                        dx0: np.ndarray, residuals: np.ndarray, sigma: np.ndarray, rows: np.ndarray) -> float:
+    """Largest |actual − predicted| / σ over ``rows`` of the residuals after moving the point
+    by ``dx0``: predicted y − H·x_e with x_e = Φ_e…Φ_1·dx0 (the error-state transition that
+    the filter uses), actual those of the re-integrated nominal (Gauss–Newton's linear
+    model against the problem; Nocedal & Wright §10.3)."""
+    x = np.empty((len(Fs), len(dx0)))
+    x[0] = dx0
+    for e in range(1, len(Fs)):
+        x[e] = Fs[e] @ x[e - 1]
+    predicted = y_pre - np.einsum("ri,ri->r", H, x[row_epoch])
+    return float(np.max(np.abs(residuals[rows] - predicted[rows]) / sigma[rows], initial=0.0))
 
 
 def map_cost(prior_offset: np.ndarray, prior_variance: np.ndarray, residuals: np.ndarray,

@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimator.iteration import LINEAR_REGIME_SIGMA, reduced_grid
+from estimator.iteration import (LINEAR_REGIME_SIGMA, LINEARIZATION_TOLERANCE_SIGMA, linearization_error,
+                                 reduced_grid)
 from sim.runner import run
 from test_estimator import OWN_WORLD, variant
 
@@ -91,7 +92,8 @@ def test_cost_never_increases_and_is_recorded(near, default):
             if s.get("undamped"):
                 # within the linear regime the full step is taken even where it raises the
                 # noise-free cost (process-noise states): it must then converge
-                assert s["max_correction_sigma"] < LINEAR_REGIME_SIGMA
+                assert (s["max_correction_sigma"] < LINEAR_REGIME_SIGMA
+                        or s["linearization_error_sigma"] <= LINEARIZATION_TOLERANCE_SIGMA)
                 assert after["max_correction_sigma"] < 0.1 * s["max_correction_sigma"]
             else:
                 assert s["cost_after_step"] <= s["cost"]
@@ -127,3 +129,40 @@ def test_reduced_grid_is_the_dense_composition_of_the_epochs_between():
         assert np.allclose(Fr[k], F, rtol=0, atol=1e-13), k
         assert np.allclose(Qr[k], Q, rtol=0, atol=1e-14), k
     assert np.array_equal(Fr[0], Fs[0])
+
+
+def test_linearization_error_against_the_dense_prediction():
+    """The linear model's residuals after a step δx₀, y − H·Φ_e…Φ_1·δx₀, written here with
+    dense products: residuals that depart from it by a known d give max |d|/σ over the rows
+    asked for (an off-by-one epoch in the propagation is a 10σ error here)."""
+    rng = np.random.default_rng(3)
+    n, E, R = 6, 9, 40
+    Fs = np.eye(n) + 0.3 * rng.normal(size=(E, n, n))
+    H = rng.normal(size=(R, n))
+    y = rng.normal(size=R)
+    sigma = rng.uniform(0.5, 2.0, R)
+    row_epoch = np.sort(rng.integers(0, E, R))
+    dx0 = rng.normal(size=n)
+    x = [dx0] + [np.linalg.multi_dot([*Fs[1:e + 1][::-1], dx0]) for e in range(1, E)]
+    predicted = y - np.array([H[r] @ x[row_epoch[r]] for r in range(R)])
+    d = 0.01 * rng.normal(size=R)
+    rows = rng.random(R) < 0.7
+    got = linearization_error(Fs, y, H, row_epoch, dx0, predicted + d, sigma, rows)
+    assert got == pytest.approx(np.max(np.abs(d[rows]) / sigma[rows]), rel=1e-9)
+    assert linearization_error(Fs, y, H, row_epoch, dx0, predicted, sigma, rows) < 1e-12
+
+
+def test_consider_mode_converges_through_a_linear_schmidt_step(sts1_truth, tmp_path):
+    """Station parameters considered (Schmidt), default world: the 3.4σ Schmidt step raises
+    the noise-free cost (it is not that cost's minimizer) but is measured linear, so it is
+    taken whole and the iteration converges (before: stopped at iteration 4 with 1.72σ left,
+    no step lowering the cost)."""
+    scenario, truth = sts1_truth
+    result = run(variant(scenario, **{"estimate.station_parameters": "consider"}), tmp_path / "c.h5", truth=truth)
+    h = result.estimate.history
+    print("\nconsider: corrections", [round(s["max_correction_sigma"], 4) for s in h],
+          "linearization errors", [s.get("linearization_error_sigma") for s in h])
+    assert result.estimate.converged and h[-1]["max_correction_sigma"] < 0.01
+    taken = [s for s in h if s.get("undamped") and s["max_correction_sigma"] >= LINEAR_REGIME_SIGMA]
+    assert taken and all(s["linearization_error_sigma"] <= LINEARIZATION_TOLERANCE_SIGMA for s in taken)
+    assert all(s["cost_after_step"] > s["cost"] for s in taken)       # the cost would have refused it
