@@ -24,13 +24,14 @@ def _check_lengths(name: str, t: np.ndarray, **arrays) -> None:
 
 
 SAMPLE_WORD = np.float32
-"""The word of the body-data samples of :class:`AcipData` and :class:`StrapdownData` (rates,
-specific forces, attitudes, labelled velocities): a 24-bit mantissa, 6e-8 relative — 6e-7
-m/s² at 10 m/s², 0.012″ of a quaternion, 0.5 mm/s at 7.5 km/s: 3–4 orders below their own
-noise (ACIP ~mg; the preprocessor's 1 cm/s and 20″ quantization). Every record holds its
-samples rounded to it, however it was made (sensor model, preprocessor, file, tables), so
-every path estimates from the same numbers, and the file stores them as they are: float32,
-which halves the data and lets gzip compress them (ACIP 12.4 → 5 MB)."""
+"""The word of the ACIP's samples (:class:`AcipData` rates and specific forces): a 24-bit
+mantissa, 6e-8 relative — 6e-7 m/s² at 10 m/s², 3–4 orders below the package's own noise
+(~mg, 0.02 °/s) and finer than any PCM word it was recorded in. The record holds its samples
+rounded to it however it was made (sensor model, file, tables), so every path estimates
+from the same numbers, and the file stores them as they are (float32: 12.4 → 5.7 MB on
+sts1_nominal). The preprocessor's output stays float64: its rounding to float32 is
+correlated from sample to sample on smooth data and integrates to 6.0 mm over the entry in
+the errors-off closure (``tests/test_strapdown.py``: 2.4 mm in float64)."""
 
 
 def sample_words(values) -> np.ndarray:
@@ -283,27 +284,22 @@ class StrapdownData:
     f_m50_label: np.ndarray | None = None
 
     LABELLED = ("v_m50_label", "f_m50_label")
-    WORDS = ("w_body", "f_body", "q_platform_body", *LABELLED)
-    """The samples held and stored as :data:`SAMPLE_WORD`."""
 
     def __post_init__(self):
         extra = {k: getattr(self, k) for k in ("q_platform_body", "attitude_noise_gain", *self.LABELLED)
                  if getattr(self, k) is not None}
         _check_lengths("strapdown", self.t, w_body=self.w_body, f_body=self.f_body,
                        in_gap=self.in_gap, unit=self.unit, **extra)
-        for key in self.WORDS:
-            if getattr(self, key) is not None:
-                setattr(self, key, sample_words(getattr(self, key)))
 
     def to_h5(self, parent: h5py.Group) -> h5py.Group:
         g = parent.require_group("strapdown")
         write_array(g, "t", self.t, "s")
-        write_array(g, "w_body", self.w_body.astype(SAMPLE_WORD), "rad/s", frame="body")
-        write_array(g, "f_body", self.f_body.astype(SAMPLE_WORD), "m/s^2", frame="body")
+        write_array(g, "w_body", self.w_body, "rad/s", frame="body")
+        write_array(g, "f_body", self.f_body, "m/s^2", frame="body")
         write_array(g, "in_gap", self.in_gap.astype(bool), "1")
         write_array(g, "unit", self.unit.astype(np.int32), "1")
         if self.q_platform_body is not None:
-            write_array(g, "q_platform_body", self.q_platform_body.astype(SAMPLE_WORD), "1", order=QUATERNION_ORDER,
+            write_array(g, "q_platform_body", self.q_platform_body, "1", order=QUATERNION_ORDER,
                         description="C_P_b: body → platform of the unit that fed the sample")
         if self.attitude_noise_gain is not None:
             write_array(g, "attitude_noise_gain", self.attitude_noise_gain, "1",
@@ -312,10 +308,10 @@ class StrapdownData:
             write_array(g, "C_platform_m50", self.C_platform_m50, "1",
                         description="nominal M50-to-platform matrix (REFSMMAT)")
         if self.v_m50_label is not None:
-            write_array(g, "v_m50_label", self.v_m50_label.astype(SAMPLE_WORD), "m/s", frame="M50 (nominal platform labelling)",
+            write_array(g, "v_m50_label", self.v_m50_label, "m/s", frame="M50 (nominal platform labelling)",
                         description="accumulated sensed velocity at the CG, spline of the unit that fed the sample")
         if self.f_m50_label is not None:
-            write_array(g, "f_m50_label", self.f_m50_label.astype(SAMPLE_WORD), "m/s^2", frame="M50 (nominal platform labelling)",
+            write_array(g, "f_m50_label", self.f_m50_label, "m/s^2", frame="M50 (nominal platform labelling)",
                         description="derivative of v_m50_label")
         return g
 

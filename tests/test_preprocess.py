@@ -22,7 +22,6 @@ from estimator.preprocess import (Corrections, PreprocessOptions, PreprocessWarn
 from estimator.records import PlatformData
 from sim.sensors.platform_imu import ERRORS_OFF
 from synthetic_imu import Motion, make_platform, platform_to_body
-from words import within_words
 
 MG = 9.80665e-3
 DPS = np.pi / 180.0
@@ -156,10 +155,8 @@ def test_rotation_path_independent_of_misalignment(smoothing):
     for eps in (0.01, 0.1, 1.0, 10.0):
         syn = make_platform(t_end=200.0, eps0_deg=eps, eps_axis=rng.normal(size=3))
         sd = preprocess(syn.platform, opts).strapdown
-        # the same words (tests/words.py; float64 round-off as before: 1e-6 mg, 1e-9 °/s); a
-        # misalignment leaking through would be ε·|f| ≈ 1.7e-3 m/s² at 0.01°, 10⁴ words
-        assert within_words(sd.f_body, ref.f_body, 1e-6 * MG), eps
-        assert within_words(sd.w_body, ref.w_body, 1e-9 * DPS), eps
+        assert np.abs(sd.f_body - ref.f_body).max() / MG < 1e-6, eps
+        assert np.abs(sd.w_body - ref.w_body).max() / DPS < 1e-9, eps
 
 
 def test_noise_level_independent_of_misalignment():
@@ -485,8 +482,8 @@ def test_sts1_misalignment_independence(sts1):
         sd = preprocess(rec, opts, t=t).strapdown
         df = np.abs(sd.f_body - ref.f_body).max() / MG
         dw = np.abs(sd.w_body - ref.w_body).max() / DPS
-        print(f"\nε0 = {eps}°: max |misaligned − aligned| {df:.1e} mg, {dw:.1e} °/s (float32 words)")
-        assert within_words(sd.f_body, ref.f_body, 1e-6 * MG) and within_words(sd.w_body, ref.w_body, 1e-9 * DPS)
+        print(f"\nε0 = {eps}°: max |misaligned − aligned| {df:.1e} mg, {dw:.1e} °/s")
+        assert df <= 1e-6 and dw <= 1e-9
     # all errors on: rms against truth at ε0 = 10° within 10 % of ε0 = 0
     def rms(eps_arcsec):
         rec = _imu(truth, units=1, fixed={"misalignment_arcsec": eps_arcsec})[0]

@@ -77,31 +77,27 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_body_data_are_float32_words_held_and_stored_alike(tmp_path):
-    """ACIP and strapdown samples are rounded to their word when the record is made, stored
-    as float32, and read back as the very numbers every path estimates from."""
+def test_acip_samples_are_float32_words_held_and_stored_alike(tmp_path):
+    """ACIP samples are rounded to their word when the record is made, stored as float32 and
+    read back as the very numbers every path estimates from; the preprocessor's output
+    (StrapdownData) stays float64."""
     rng = np.random.default_rng(1)
     n = 2000
     raw = 10.0 * rng.normal(size=(n, 3)) + 1e-9 * rng.normal(size=(n, 3))
-    as_float32 = raw.astype(np.float32).astype(float)
-    q = rng.normal(size=(n, 4))
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
     acip = AcipData(t=np.arange(n) / 170.0, w_body=raw, f_body=raw)
     sd = StrapdownData(t=np.arange(n) / 50.0, w_body=raw, f_body=raw, in_gap=np.zeros(n, bool),
-                       unit=np.full(n, 2), q_platform_body=q, v_m50_label=7500.0 + raw, f_m50_label=raw)
-    assert np.array_equal(acip.f_body, as_float32) and np.array_equal(sd.w_body, as_float32)
+                       unit=np.full(n, 2))
+    assert np.array_equal(acip.f_body, raw.astype(np.float32).astype(float))
     assert not np.array_equal(acip.f_body, raw)                # the rounding happened
-    assert np.all(np.abs(sd.f_body - raw) <= 2.0 ** -24 * np.abs(raw))   # round to nearest: half a word
+    assert np.all(np.abs(acip.w_body - raw) <= 2.0 ** -24 * np.abs(raw))   # round to nearest: half a word
+    assert np.array_equal(sd.f_body, raw)
     path = tmp_path / "words.h5"
     with atomic_h5(path) as f:
         acip.to_h5(f)
         sd.to_h5(f)
     with h5py.File(path) as f:
-        for name in ("acip/w_body", "acip/f_body", "strapdown/w_body", "strapdown/f_body",
-                     "strapdown/q_platform_body", "strapdown/v_m50_label", "strapdown/f_m50_label"):
-            assert f[name].dtype == np.float32, name
-        assert f["strapdown/t"].dtype == np.float64 and f["acip/t"].dtype == np.float64
+        assert f["acip/w_body"].dtype == np.float32 and f["acip/f_body"].dtype == np.float32
+        assert f["acip/t"].dtype == np.float64 and f["strapdown/f_body"].dtype == np.float64
         back_acip, back_sd = AcipData.from_h5(f), StrapdownData.from_h5(f)
-    for key in StrapdownData.WORDS:
-        assert np.array_equal(getattr(back_sd, key), getattr(sd, key)), key
-    assert np.array_equal(back_acip.w_body, acip.w_body) and np.array_equal(back_acip.t, acip.t)
+    assert np.array_equal(back_acip.w_body, acip.w_body) and np.array_equal(back_acip.f_body, acip.f_body)
+    assert np.array_equal(back_acip.t, acip.t) and np.array_equal(back_sd.f_body, raw)

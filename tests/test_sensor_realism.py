@@ -23,6 +23,7 @@ from conftest import STS1_NOMINAL
 from synthetic_truth import AnalyticMotion
 from test_acip import OFF as ACIP_OFF, synthetic_truth
 from test_platform_imu import OFF, sensed_velocity_m50
+from words import within_words, word_spacing
 
 MOTION = AnalyticMotion()
 SEED = np.random.SeedSequence(20240601)
@@ -134,7 +135,11 @@ def test_acip_lever_arm_against_analytic_rates():
     inner = (t > 1.0) & (t < t[-1] - 1.0)             # away from the spline's end conditions
     diff = np.abs(data.f_body - base.f_body - ref)[inner].max()
     print(f"ACIP lever arm: |term| up to {np.abs(ref).max() / G0 * 1e3:.2f} mg, vs analytic {diff:.2e} m/s²")
-    assert np.abs(ref).max() > 1e-2 and diff <= 1e-12
+    # both outputs are float32 words (records.SAMPLE_WORD): each within half a word of the
+    # model's value, whose own error is below 1e-12 m/s²
+    words = word_spacing(np.maximum(np.abs(data.f_body), np.abs(base.f_body)))
+    assert np.abs(ref).max() > 1e-2 and within_words((data.f_body - base.f_body)[inner], ref[inner],
+                                                     words[inner] + 1e-12)
     np.testing.assert_array_equal(data.w_body, base.w_body)
     np.testing.assert_array_equal(data.lever_arm_m, r)
 
@@ -223,7 +228,7 @@ def test_acip_clock_offset_tags_and_truth_in_errors(tmp_path):
     assert err["clock_offset_s"][0] == 0.037
     np.testing.assert_allclose(data.t - base.t, 0.037, atol=1e-12, rtol=0)
     w_true = np.radians(3.0) * np.sin(2 * np.pi * (data.t - 0.037) / 60.0)    # sampled at tag − offset
-    assert np.abs(data.w_body[:, 0] - w_true).max() < 1e-9
+    assert within_words(data.w_body[:, 0], w_true, 1e-9)
     with h5py.File(tmp_path / "a.h5", "w") as f:
         data.to_h5(f)
         assert "clock_offset" not in " ".join(f["acip"].attrs)    # unknown to the processor

@@ -1,4 +1,4 @@
-"""Comparing body data held as float32 words (``estimator.records.SAMPLE_WORD``) with a
+"""Comparing ACIP samples held as float32 words (``estimator.records.SAMPLE_WORD``) with a
 float64 reference: equal up to one unit in the word's last place (where the reference's
 float64 round-off straddles a rounding boundary) plus the reference's own tolerance."""
 
