@@ -215,8 +215,8 @@ y − H·Φ(t, t0)·δx₀ of every residual in the cost to within this fraction
 (:func:`linearization_error`; ``linearization_error_sigma`` in the history). Then the
 step is the linear estimator's own solution. Measured on sts1_nominal with
 ``station_parameters: consider``: the 3.4σ Schmidt step has a 0.073σ error and raises the
-noise-free cost 16,354 → 19,292 (the linear model predicts 19,421); the step before it, 47σ,
-has 5.0σ."""
+noise-free cost 16,354 → 19,318 as the linear model predicts (its measurement term: 19,421
+predicted, 19,292 re-integrated); the 47σ step before it has 5.0σ."""
 
 
 def linearization_error(Fs: np.ndarray, y_pre: np.ndarray, H: np.ndarray, row_epoch: np.ndarray,

@@ -155,7 +155,8 @@ class PlatformData:
 class AcipData:
     """Body-mounted strapdown package: body rates (rad/s) and specific force (m/s²) at its
     location ``lever_arm_m`` (body axes from the CG, m; HDF5 attribute of ``/acip``, zero
-    when absent). Its time tags are its own clock's."""
+    when absent), held and stored as :data:`SAMPLE_WORD` words. Its time tags are its own
+    clock's."""
 
     t: np.ndarray
     w_body: np.ndarray
