@@ -39,9 +39,13 @@ def test_clock_offset_exact_data():
     k = (d.t - acip.t[0]) / 0.02                    # back on the true 50 Hz grid
     assert np.allclose(k, np.round(k), rtol=0, atol=1e-6)
     d0 = difference(imu, acip, clock_offset_s=0.0)         # the unshifted tags
-    n = min(len(d.t), len(d0.t))
-    assert np.allclose(d.t[-n:], d0.t[-n:], rtol=0, atol=1e-6)
-    assert np.abs(d.dw[-n:] - d0.dw[-n:]).max() < 1e-8
+    # the same samples, matched on the 50 Hz grid (the estimate's last 1e-9 s may move an
+    # edge sample in or out of the overlap)
+    _, i, j = np.intersect1d(np.round(d.t / 0.02).astype(int), np.round(d0.t / 0.02).astype(int),
+                             return_indices=True)
+    assert len(i) >= max(len(d.t), len(d0.t)) - 2
+    assert np.allclose(d.t[i], d0.t[j], rtol=0, atol=1e-6)
+    assert np.abs(d.dw[i] - d0.dw[j]).max() < 1e-8
 
 
 @pytest.fixture(scope="module")
