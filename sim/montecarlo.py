@@ -158,7 +158,9 @@ def statistics(records: list[dict]) -> dict:
 
     spans = [r.get("tracked_s", (np.nan, np.nan)) for r in records]      # NaN: no tracked arc
     tracked = np.stack([(grid >= a) & (grid <= b) for a, b in spans])
-    out_json: dict = {"runs": n}
+    summaries = [json.loads(r["summary_json"]) for r in records]
+    out_json: dict = {"runs": n, "converged_runs": sum(s.get("converged") is True for s in summaries),
+                      "iterations": _percentiles([s.get("iterations") for s in summaries])}
     arrays: dict = {"t": (grid, "s", "common 1 Hz grid")}
     lo, hi = chi2.ppf([0.025, 0.975], 9 * n) / n
     for name in ("bet", "filter"):
@@ -184,7 +186,6 @@ def statistics(records: list[dict]) -> dict:
         out_json["arcs" if name == "bet" else "filter_arcs"] = {
             arc: arc_statistics(err, sig, all_nees, mask, run_sums=np.array([o[j] for o in own]))
             for j, (arc, mask) in enumerate((("tracked", tracked), ("untracked", ~tracked)))}
-        summaries = [json.loads(r["summary_json"]) for r in records]
         keys = [k for k, v in summaries[0][name].items() if isinstance(v, (int, float)) or v is None]
         out_json[name] = {k: _percentiles([s[name].get(k) for s in summaries]) for k in keys}
     aero = aero_statistics(summaries)

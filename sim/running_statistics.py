@@ -106,6 +106,7 @@ class RunningStatistics:
         self.timing: dict[str, float] = {}
         self.timing_keys: list[str] | None = None
         self.arc_runs: dict[str, tuple[_Column, _Column]] = {}
+        self.converged = 0
 
     def fold(self, record: dict) -> None:
         """Add one run (a record of :func:`sim.montecarlo.simulate_run`)."""
@@ -131,6 +132,8 @@ class RunningStatistics:
                 counts.append(float(mask.sum()))
         self.epochs.add(int(own[0]), values)
         summary = json.loads(record["summary_json"])
+        self.converged += summary.get("converged") is True
+        self._column("iterations").append(_number(summary.get("iterations")))
         for name in NAMES:
             if name not in self.keys:
                 self.keys[name] = [k for k, v in summary[name].items() if isinstance(v, (int, float)) or v is None]
@@ -164,7 +167,8 @@ class RunningStatistics:
         n = self.n
         grid = np.arange(math.ceil(self.t0 - 1e-6), math.floor(self.t1 + 1e-6) + 1.0)
         ep = self.epochs
-        out_json: dict = {"runs": n}
+        out_json: dict = {"runs": n, "converged_runs": self.converged,
+                          "iterations": _percentiles(self._column("iterations").values())}
         arrays: dict = {"t": (grid, "s", "common 1 Hz grid")}
         lo, hi = chi2.ppf([0.025, 0.975], 9 * n) / n
         for name in NAMES:

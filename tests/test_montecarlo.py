@@ -287,7 +287,8 @@ def test_running_statistics_of_runs_with_their_own_spans_and_arcs():
         aero = {k2: float(rng.uniform(0.01, 0.1)) for k2 in (*AERO_KEYS, "cd_sigma_rel_rms", "rho_sigma_rel_rms")}
         aero |= {"samples": 50, "atmosphere": "us76", "qbar_min_pa": 500.0}
         summary = {"bet": {"x": float(rng.normal()), "y": None if k % 3 == 0 else float(k), "name": "z"},
-                   "filter": {"x": float(rng.normal()), "y": float(k)}, "aero": aero}
+                   "filter": {"x": float(rng.normal()), "y": float(k)}, "aero": aero,
+                   "converged": k % 4 != 0, "iterations": 3 + k % 3}
         rec = {"k": k, "t": t, "summary_json": json.dumps(summary), "timing_json": json.dumps({"a_s": 0.1 * k}),
                "tracked_s": np.array([np.nan, np.nan]) if k % 9 == 4 else np.array([150.0 + k, 300.0 - k])}
         for name in ("bet", "filter"):
@@ -300,6 +301,8 @@ def test_running_statistics_of_runs_with_their_own_spans_and_arcs():
         running.fold(rec)
     streamed, direct = running.result(), statistics(records)
     assert streamed["json"]["epochs"] == direct["json"]["epochs"] == 300      # [max t₀, min t₁] = [100, 399]
+    assert streamed["json"]["converged_runs"] == 30                           # k % 4 != 0 for k < 40
+    assert streamed["json"]["iterations"]["mean"] == pytest.approx(np.mean([3 + k % 3 for k in range(40)]))
     _assert_close(json.loads(json.dumps(direct["json"])), json.loads(json.dumps(streamed["json"])))
     for name, (value, _, _) in direct["arrays"].items():
         np.testing.assert_allclose(streamed["arrays"][name][0], value, rtol=1e-12, err_msg=name)

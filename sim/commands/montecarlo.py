@@ -34,6 +34,9 @@ def handle(args) -> int:
         print(f"wrote {output}: {stats['runs']} runs; σ-ratio (MC rms / formal) "
               + ", ".join(f"{g} {v:.3f}" for g, v in stats["sigma_ratio"].items())
               + f"; average NEES in its 95 % band at {stats['nees_in_band_fraction']:.1%} of the epochs")
+        it = stats["iterations"]["mean"]
+        print(f"converged: {stats['converged_runs']} of {stats['runs']} runs"
+              + ("" if it is None else f" ({it:.2f} iterations per run)"))
         for arc in ("tracked", "untracked"):
             a = stats["arcs"][arc]
             if a["nees_mean"] is not None:
