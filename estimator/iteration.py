@@ -81,16 +81,14 @@ def iterate(problem: Problem, P0: np.ndarray, Qs: np.ndarray, sigma: np.ndarray,
     P0_diag = np.diag(P0)
     point = problem.start
     state = problem.nominal_at(point, None)
-    ratio = np.inf
-    linear_step = False
     for iteration in range(1, options.max_iterations + 1):
         Fs, y_pre, H = problem.linearize(state, point)
         x0 = problem.prior_offset(point)
         # far from the solution: the measurement epochs only (the same t0 correction, half
         # the epochs on a tracked arc). After a step in the linear regime this pass is
         # likely the last: every epoch, so that it is the result (not run again below)
-        full_grid = ratio < LINEAR_REGIME_SIGMA or linear_step
-        linear_step = False
+        full_grid = bool(history) and (history[-1]["max_correction_sigma"] < LINEAR_REGIME_SIGMA
+                                       or history[-1].get("undamped", False))
         Fr, Qr, row_r = (Fs, Qs, row_epoch) if full_grid else reduced_grid(Fs, Qs, row_epoch)
         kf, Xs, Ps, innov, nis, accepted, reason = forward_pass(x0, P0, Fr, Qr, y_pre, H, sigma, row_r,
                                                                 postfit_reject, options, position_states,
@@ -127,7 +125,6 @@ def iterate(problem: Problem, P0: np.ndarray, Qs: np.ndarray, sigma: np.ndarray,
                     linear = step["linearization_error_sigma"] <= LINEARIZATION_TOLERANCE_SIGMA
                 if linear:
                     step["undamped"] = True
-                    linear_step = True
                     break
         else:
             step["step"] = 0.0
