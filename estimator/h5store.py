@@ -21,14 +21,26 @@ byte shuffle + deflate (gzip), lossless and built into every HDF5 library (h5py,
 MATLAB, netCDF-4 readers), so a reader needs nothing of ours to read the file."""
 COMPRESS_MIN_BYTES = 4096
 CHUNK_BYTES = 1 << 18
-"""Target chunk size (256 KiB): whole rows along the first axis."""
+"""Target chunk size (256 KiB) along the first axis."""
+COLUMN_CHUNK_MAX = 16
+"""Arrays whose rows hold at most this many elements (a time series of vectors, quaternions
+or 3×3 blocks: (N, 3), (N, 4), (N, 9)) are chunked one column at a time: each chunk one
+element's time series, so the shuffle filter groups bytes of one smooth signal and deflate
+finds them alike (8–16 % smaller than whole-row chunks on the truth's vectors, measured on
+sts1_nominal; lossless either way). Wider rows (the (E, 9, 9) covariances) keep whole-row
+chunks (per-element chunks there gain 0.3 %)."""
 
 
 def storage_options(arr: np.ndarray) -> dict:
     """``create_dataset`` keywords for ``arr``: chunked and compressed (:data:`COMPRESSION`)
-    when numeric and larger than :data:`COMPRESS_MIN_BYTES`, else contiguous."""
+    when numeric and larger than :data:`COMPRESS_MIN_BYTES`, else contiguous; column chunks
+    for narrow rows (:data:`COLUMN_CHUNK_MAX`), whole-row chunks otherwise."""
     if arr.dtype.kind not in "biuf" or arr.ndim == 0 or arr.nbytes <= COMPRESS_MIN_BYTES:
         return {}
+    width = int(np.prod(arr.shape[1:], dtype=np.int64))
+    if arr.ndim > 1 and width <= COLUMN_CHUNK_MAX:
+        rows = int(min(arr.shape[0], max(1, CHUNK_BYTES // arr.itemsize)))
+        return {"chunks": (rows, *(1,) * (arr.ndim - 1)), **COMPRESSION}
     row = max(1, arr.nbytes // max(1, arr.shape[0]))
     rows = int(min(arr.shape[0], max(1, CHUNK_BYTES // row)))
     return {"chunks": (rows, *arr.shape[1:]), **COMPRESSION}

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
 
 from sim.cli import main
@@ -114,3 +115,21 @@ def test_bad_override_exits_2_and_writes_nothing(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "truth.step_s" in err[0] and SCENARIO in err[0]
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_results_file_stores_vectors_one_column_per_chunk_losslessly(run_json, run_file, sts1_truth, tmp_path):
+    """Issue 20: narrow time series (N, 3) / (N, 4) are chunked a column at a time; read
+    back they are the flown truth bit for bit (the session's own JSBSim flight), and the
+    file holds them in less than whole-row chunks would (measured 0.85–0.91×)."""
+    _, truth = sts1_truth
+    with h5py.File(run_file, "r") as f, h5py.File(tmp_path / "rows.h5", "w") as rows:
+        for name in ("r_m50", "v_m50", "q_m50_body", "w_body", "f_body"):
+            ds = f[f"truth/{name}"]
+            assert ds.chunks[1:] == (1,) and ds.compression == "gzip" and ds.shuffle, name
+            data = ds[()]
+            assert data.dtype == np.float64 and np.array_equal(data, getattr(truth, name)), name
+            whole = rows.create_dataset(name, data=data, chunks=(ds.chunks[0] // ds.shape[1], ds.shape[1]),
+                                        compression="gzip", compression_opts=4, shuffle=True)
+            ratio = ds.id.get_storage_size() / whole.id.get_storage_size()
+            print(f"\n{name}: column chunks / whole-row chunks {ratio:.3f}")
+            assert ratio < 0.95, name
