@@ -13,6 +13,8 @@ calls (looked up where they are called: ``estimator.filter``'s names, the forwar
 ``estimator.iteration``) and ``KalmanFilter.rts_smoother``; wall and process time per part
 (the process time is the one to trust on a shared machine); "other" is the rest (input
 checks, row selection, the priors, the line search's cost, the per-iteration corrections).
+The last line is the floor under any iteration count: the result's own filterpy pass (the
+last forward filter and RTS smoother, on every epoch) against the same bare loop.
 
     .venv/bin/python tests/benchmarks/bench_estimate.py [--repeat 3] [SCENARIO]
 """
@@ -61,7 +63,7 @@ PARTS = [(filt, "integrate", "integrate (nominal)"),
 def breakdown(call) -> tuple[float, float, dict[str, tuple[float, float, int]]]:
     """One run of ``call`` with timers around each part: (wall total, process total,
     {part: (wall s, process s, calls)})."""
-    acc = {name: [0.0, 0.0, 0] for _, name, _ in PARTS}
+    acc = {name: [0.0, 0.0, 0, 0.0, ()] for _, name, _ in PARTS}
 
     def timed(name, fn):
         @functools.wraps(fn)
@@ -70,7 +72,9 @@ def breakdown(call) -> tuple[float, float, dict[str, tuple[float, float, int]]]:
             try:
                 return fn(*a, **k)
             finally:
-                acc[name][0] += time.perf_counter() - t0
+                acc[name][3] = time.perf_counter() - t0          # the last call's wall time
+                acc[name][4] = next((x.shape for x in a if hasattr(x, "shape")), ())   # and its first array
+                acc[name][0] += acc[name][3]
                 acc[name][1] += time.process_time() - c0
                 acc[name][2] += 1
         return wrapper
@@ -87,7 +91,7 @@ def breakdown(call) -> tuple[float, float, dict[str, tuple[float, float, int]]]:
     finally:
         for owner, name, fn in saved:
             setattr(owner, name, fn)
-    return total, cpu, {k: (v[0], v[1], v[2]) for k, v in acc.items()}
+    return total, cpu, {k: tuple(v) for k, v in acc.items()}
 
 
 def verdict(ok: bool) -> str:
@@ -140,11 +144,17 @@ def main() -> None:
     print(f"  {'part':30s} {'wall':>9s} {'process':>9s} {'share':>7s}")
     rest, rest_cpu = total, cpu
     for _, name, label in PARTS:
-        sec, sec_cpu, calls = parts[name]
+        sec, sec_cpu, calls = parts[name][:3]
         rest -= sec
         rest_cpu -= sec_cpu
         print(f"  {label:30s} {sec:7.3f} s {sec_cpu:7.3f} s {100 * sec_cpu / cpu:5.1f} %   ({calls} calls)")
     print(f"  {'other':30s} {rest:7.3f} s {rest_cpu:7.3f} s {100 * rest_cpu / cpu:5.1f} %")
+    # the result's own pass: the last forward filter and RTS smoother, on every epoch
+    floor = parts["forward_pass"][3] + parts["rts_smoother"][3]
+    epochs, states = parts["rts_smoother"][4][:2]           # Xs: (E, n, 1)
+    print(f"floor: the result's filterpy pass alone (its forward filter + RTS smoother on {epochs} epochs, "
+          f"{states} states) {floor:.3f} s = "
+          f"{floor / t_bare:.3f}× bare (goal {GOAL}× {'above' if floor / t_bare < GOAL else 'below'} it)")
 
 
 if __name__ == "__main__":
