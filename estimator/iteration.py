@@ -9,7 +9,9 @@ its ``rts_smoother`` backward; the smoothed correction at t0 moves the formulati
 by a damped Gauss–Newton step on the MAP cost (:func:`map_cost`: prior + measurement
 terms; Bell 1994, the iterated Kalman smoother as Gauss–Newton; backtracking line search,
 Nocedal & Wright §3.1), re-linearize, until the correction is far below its σ. Far from
-the solution the passes run on the measurement epochs only (:func:`reduced_grid`); once a
+the solution the passes run on the measurement epochs only (:func:`reduced_grid`), with
+the rows of :data:`FOLD_EPOCHS` measurement epochs folded onto the first of them
+(:func:`folded_rows`) while the last correction was above :data:`FOLD_ABOVE_SIGMA`; once a
 step was in the linear regime the next pass runs on every epoch and, when it converges, is
 the result.
 """
@@ -89,15 +91,19 @@ def iterate(problem: Problem, P0: np.ndarray, Qs: np.ndarray, sigma: np.ndarray,
         # likely the last: every epoch, so that it is the result (not run again below)
         full_grid = bool(history) and (history[-1]["max_correction_sigma"] < LINEAR_REGIME_SIGMA
                                        or history[-1].get("undamped", False))
-        Fr, Qr, row_r = (Fs, Qs, row_epoch) if full_grid else reduced_grid(Fs, Qs, row_epoch)
-        kf, Xs, Ps, innov, nis, accepted, reason = forward_pass(x0, P0, Fr, Qr, y_pre, H, sigma, row_r,
+        # farther still (the start, or after a correction of many σ): the rows of a few
+        # epochs at a time, folded onto the first (the step's direction; the result never)
+        far = not history or history[-1]["max_correction_sigma"] >= FOLD_ABOVE_SIGMA
+        H_r, row_f = folded_rows(Fs, H, row_epoch, FOLD_EPOCHS) if far and not full_grid else (H, row_epoch)
+        Fr, Qr, row_r = (Fs, Qs, row_epoch) if full_grid else reduced_grid(Fs, Qs, row_f)
+        kf, Xs, Ps, innov, nis, accepted, reason = forward_pass(x0, P0, Fr, Qr, y_pre, H_r, sigma, row_r,
                                                                 postfit_reject, options, position_states,
                                                                 consider=problem.consider)
         xs, Pss, _, _ = kf.rts_smoother(Xs, Ps, Fr, Qr)
         dx0 = xs[0, :, 0].copy()
         dx0[problem.consider] = 0.0          # considered: never corrected (the smoother keeps them too)
         ratio = float(np.max(np.abs(dx0) / np.sqrt(np.diag(Pss[0]))))
-        postfit = y_pre - np.einsum("ri,ri->r", H, xs[row_r, :, 0])
+        postfit = y_pre - np.einsum("ri,ri->r", H_r, xs[row_r, :, 0])
         in_cost = ~postfit_reject          # every row this iteration offers (gated ones too)
         cost = map_cost(x0, P0_diag, y_pre, sigma, in_cost)
         step = {"iteration": iteration, "cost": cost, "max_correction_sigma": ratio,
@@ -180,6 +186,45 @@ def reduced_grid(Fs: np.ndarray, Qs: np.ndarray, row_epoch: np.ndarray):
         Fr[k][m] = F
         Qr[k][mm] = Q
     return Fr, Qr, np.searchsorted(keep, row_epoch)
+
+
+FOLD_EPOCHS = 16
+"""Far from the solution, each pass folds the rows of this many consecutive measurement
+epochs onto the first of them (:func:`folded_rows`): a sixteenth of the filter and smoother
+epochs on a 1 Hz tracked arc. Measured on sts1_nominal (seed 1): every iteration's largest
+correction the same to 0.001σ as unfolded (20.312, 51.312, 58.732, 0.506σ) for 2 to 16 epochs,
+and to 0.003σ at 64; the estimate 1.6 s against 2.5–2.9 s unfolded."""
+
+FOLD_ABOVE_SIGMA = 1.0
+"""Rows are folded in a pass whose previous correction was at least this large (or on the
+first pass); after a step in the linear regime every pass runs unfolded on every epoch."""
+
+
+def folded_rows(Fs: np.ndarray, H: np.ndarray, row_epoch: np.ndarray, epochs_per_fold: int):
+    """Each row of measurement epoch e moved to the first measurement epoch p of its group of
+    ``epochs_per_fold`` (consecutive measurement epochs): H_e·Φ(e, p), Φ(e, p) = Φ_e ⋯ Φ_{p+1}
+    — exact where no process noise enters between p and e (then x_e = Φ(e, p)·x_p), which it
+    leaves out. The rows stay in their order. Returns (H, row epoch) of the folded rows."""
+    epochs = np.unique(row_epoch)
+    if epochs_per_fold <= 1 or len(epochs) < 2:
+        return H, row_epoch
+    kept = epochs[::epochs_per_fold]
+    to = kept[np.searchsorted(kept, row_epoch, side="right") - 1]
+    H_f = H.copy()
+    first = np.searchsorted(row_epoch, epochs).tolist()
+    last = np.searchsorted(row_epoch, epochs, side="right").tolist()
+    Phi, at, base = None, -1, -1
+    for e, a, b in zip(epochs.tolist(), first, last):
+        p = int(to[a])
+        if p == e:
+            continue
+        if p != base:                       # a new group: Φ(p, p) = I
+            Phi, at, base = np.eye(Fs.shape[1]), p, p
+        for k in range(at + 1, e + 1):
+            Phi = Fs[k] @ Phi
+        at = e
+        H_f[a:b] = H[a:b] @ Phi
+    return H_f, to
 
 
 def moving_states(Fs: np.ndarray, Qs: np.ndarray) -> np.ndarray:

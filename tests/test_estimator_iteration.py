@@ -10,8 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimator.iteration import (LINEAR_REGIME_SIGMA, LINEARIZATION_TOLERANCE_SIGMA, linearization_error,
-                                 reduced_grid)
+from types import SimpleNamespace
+
+from estimator.iteration import (LINEAR_REGIME_SIGMA, LINEARIZATION_TOLERANCE_SIGMA, folded_rows, forward_pass,
+                                 linearization_error, reduced_grid)
 from sim.runner import run
 from test_estimator import OWN_WORLD, variant
 
@@ -129,6 +131,69 @@ def test_reduced_grid_is_the_dense_composition_of_the_epochs_between():
         assert np.allclose(Fr[k], F, rtol=0, atol=1e-13), k
         assert np.allclose(Qr[k], Q, rtol=0, atol=1e-14), k
     assert np.array_equal(Fr[0], Fs[0])
+
+
+def _transitions(rng, E, n):
+    return np.eye(n) + 0.2 * rng.standard_normal((E, n, n))
+
+
+def test_folded_rows_map_each_row_through_the_dense_transition():
+    """:func:`folded_rows` against states propagated here epoch by epoch (x_e = Φ_e x_{e−1}):
+    each folded row on the first measurement epoch of its group of 4 sees H·x of its own
+    epoch; gaps between measurement epochs and several rows per epoch included."""
+    rng = np.random.default_rng(5)
+    E, n = 60, 6
+    Fs = _transitions(rng, E, n)
+    row_epoch = np.array([2, 2, 3, 5, 9, 9, 9, 10, 11, 20, 21, 21, 22, 23, 40, 41, 59])
+    H = rng.standard_normal((len(row_epoch), n))
+    H_f, to = folded_rows(Fs, H, row_epoch, 4)
+    epochs = np.unique(row_epoch)
+    first_of_group = {int(e): int(epochs[(k // 4) * 4]) for k, e in enumerate(epochs)}
+    assert to.tolist() == [first_of_group[int(e)] for e in row_epoch]
+    for trial in range(3):
+        x = np.empty((E, n))
+        x[0] = rng.standard_normal(n)
+        for e in range(1, E):
+            x[e] = Fs[e] @ x[e - 1]
+        np.testing.assert_allclose(np.einsum("ri,ri->r", H_f, x[to]), np.einsum("ri,ri->r", H, x[row_epoch]),
+                                   rtol=1e-10, atol=1e-10)
+    same = folded_rows(Fs, H, row_epoch, 1)
+    assert same[0] is H and same[1] is row_epoch
+
+
+@pytest.mark.parametrize("noise", [0.0, 1e-2])
+def test_a_folded_pass_without_process_noise_is_the_unfolded_smoother_at_t0(noise):
+    """With no process noise a row at epoch e is the row H·Φ(e, p) at p: the filterpy pass on
+    folded rows gives the unfolded pass's smoothed t0 state and covariance to rounding. With
+    process noise (which the fold leaves out) the two differ: the check can tell."""
+    rng = np.random.default_rng(8)
+    E, n = 50, 6
+    Fs = _transitions(rng, E, n) * 0.5 + 0.5 * np.eye(n)
+    Qs = np.zeros((E, n, n))
+    Qs[1:] = noise * np.eye(n)
+    row_epoch = np.repeat(np.arange(5, 45, 2), 2)
+    H = rng.standard_normal((len(row_epoch), n))
+    sigma = np.full(len(row_epoch), 0.1)
+    y = rng.standard_normal(len(row_epoch))
+    P0 = np.diag(rng.uniform(1.0, 4.0, n))
+    opts = SimpleNamespace(gate_sigma=1e9, gate_arm_position_sigma_m=0.0)
+
+    def smoothed_t0(H_rows, epochs):
+        Fr, Qr, row_r = reduced_grid(Fs, Qs, epochs)
+        kf, Xs, Ps, *_ = forward_pass(np.zeros(n), P0, Fr, Qr, y, H_rows, sigma, row_r,
+                                      np.zeros(len(y), bool), opts, [0, 1, 2])
+        xs, Pss, _, _ = kf.rts_smoother(Xs, Ps, Fr, Qr)
+        return xs[0, :, 0], Pss[0]
+
+    x_ref, P_ref = smoothed_t0(H, row_epoch)
+    x_f, P_f = smoothed_t0(*folded_rows(Fs, H, row_epoch, 5))
+    differs = max(np.max(np.abs(x_f - x_ref) / np.sqrt(np.diag(P_ref))),
+                  np.max(np.abs(P_f - P_ref)) / np.max(np.abs(P_ref)))
+    print(f"\nprocess noise {noise}: folded against unfolded smoothed t0, largest difference {differs:.2e}")
+    if noise == 0.0:
+        assert differs < 1e-10          # measured 2.5e-11
+    else:
+        assert differs > 0.5            # measured 1.4
 
 
 def test_linearization_error_against_the_dense_prediction():
