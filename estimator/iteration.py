@@ -169,8 +169,9 @@ def reduced_grid(Fs: np.ndarray, Qs: np.ndarray, row_epoch: np.ndarray):
     gaps = (np.flatnonzero(np.diff(keep) > 1) + 1).tolist()
     if not gaps:
         return Fr, Qr, np.searchsorted(keep, row_epoch)
-    between = np.concatenate([np.arange(keep[k - 1] + 1, keep[k] + 1) for k in gaps])
-    m = moving_states(Fs[between], Qs[between])
+    # over each gap's epochs as views (a copy of all of them is tens of MB of fresh pages)
+    m = np.unique(np.concatenate([moving_states(Fs[keep[k - 1] + 1:keep[k] + 1], Qs[keep[k - 1] + 1:keep[k] + 1])
+                                  for k in gaps]))
     mm = np.ix_(m, m)
     for k in gaps:
         first = keep[k - 1] + 1
