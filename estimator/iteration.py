@@ -10,8 +10,8 @@ by a damped Gauss–Newton step on the MAP cost (:func:`map_cost`: prior + measu
 terms; Bell 1994, the iterated Kalman smoother as Gauss–Newton; backtracking line search,
 Nocedal & Wright §3.1), re-linearize, until the correction is far below its σ. Far from
 the solution the passes run on the measurement epochs only (:func:`reduced_grid`), with
-the rows of :data:`FOLD_EPOCHS` measurement epochs folded onto the first of them
-(:func:`folded_rows`) while the last correction was above :data:`FOLD_ABOVE_SIGMA`; once a
+the rows of a few measurement epochs folded onto the first of them (:data:`FOLD_ROWS`,
+:func:`folded_rows`) while the last correction was above :data:`FOLD_ABOVE_SIGMA`; once a
 step was in the linear regime the next pass runs on every epoch and, when it converges, is
 the result.
 """
@@ -92,9 +92,11 @@ def iterate(problem: Problem, P0: np.ndarray, Qs: np.ndarray, sigma: np.ndarray,
         full_grid = bool(history) and (history[-1]["max_correction_sigma"] < LINEAR_REGIME_SIGMA
                                        or history[-1].get("undamped", False))
         # farther still (the start, or after a correction of many σ): the rows of a few
-        # epochs at a time, folded onto the first (the step's direction; the result never)
-        far = not history or history[-1]["max_correction_sigma"] >= FOLD_ABOVE_SIGMA
-        H_r, row_f = folded_rows(Fs, H, row_epoch, FOLD_EPOCHS) if far and not full_grid else (H, row_epoch)
+        # epochs at a time, folded onto the first (the step's direction; the result never).
+        # Not with consider states: a Schmidt update of many rows at once is not the same as
+        # one per epoch (their estimate is restored after each)
+        far = (not history or history[-1]["max_correction_sigma"] >= FOLD_ABOVE_SIGMA) and not len(problem.consider)
+        H_r, row_f = folded_rows(Fs, H, row_epoch, FOLD_ROWS) if far and not full_grid else (H, row_epoch)
         Fr, Qr, row_r = (Fs, Qs, row_epoch) if full_grid else reduced_grid(Fs, Qs, row_f)
         kf, Xs, Ps, innov, nis, accepted, reason = forward_pass(x0, P0, Fr, Qr, y_pre, H_r, sigma, row_r,
                                                                 postfit_reject, options, position_states,
@@ -189,27 +191,38 @@ def reduced_grid(Fs: np.ndarray, Qs: np.ndarray, row_epoch: np.ndarray):
     return Fr, Qr, np.searchsorted(keep, row_epoch)
 
 
-FOLD_EPOCHS = 16
-"""Far from the solution, each pass folds the rows of this many consecutive measurement
-epochs onto the first of them (:func:`folded_rows`): a sixteenth of the filter and smoother
-epochs on a 1 Hz tracked arc. Measured on sts1_nominal (seed 1): every iteration's largest
-correction the same to 0.001σ as unfolded (20.312, 51.312, 58.732, 0.506σ) for 2 to 16 epochs,
-and to 0.003σ at 64; the estimate 1.6 s against 2.5–2.9 s unfolded."""
+FOLD_ROWS = 48
+"""Far from the solution, each pass folds the rows of consecutive measurement epochs onto
+the first of them (:func:`folded_rows`), as many epochs as keep a group within this many
+rows: about a ninth of the filter and smoother epochs on sts1_nominal's tracked arc (5.4 rows
+an epoch). The bound also keeps each vector update's innovation covariance small: OpenBLAS
+inverts one of 128 rows differently with one thread and with two (measured), so larger
+groups would make a run's result depend on the machine's thread count (a dask worker
+runs with one). Measured on sts1_nominal (seed 1): every iteration's largest correction the
+same to 0.001σ as unfolded (20.312, 51.312, 58.732, 0.506σ)."""
 
 FOLD_ABOVE_SIGMA = 1.0
 """Rows are folded in a pass whose previous correction was at least this large (or on the
-first pass); after a step in the linear regime every pass runs unfolded on every epoch."""
+first pass), unless the problem has consider states; after a step in the linear regime every
+pass runs unfolded on every epoch."""
 
 
-def folded_rows(Fs: np.ndarray, H: np.ndarray, row_epoch: np.ndarray, epochs_per_fold: int):
-    """Each row of measurement epoch e moved to the first measurement epoch p of its group of
-    ``epochs_per_fold`` (consecutive measurement epochs): H_e·Φ(e, p), Φ(e, p) = Φ_e ⋯ Φ_{p+1}
-    — exact where no process noise enters between p and e (then x_e = Φ(e, p)·x_p), which it
-    leaves out. The rows stay in their order. Returns (H, row epoch) of the folded rows."""
-    epochs = np.unique(row_epoch)
-    if epochs_per_fold <= 1 or len(epochs) < 2:
+def folded_rows(Fs: np.ndarray, H: np.ndarray, row_epoch: np.ndarray, max_rows: int):
+    """Each row of measurement epoch e moved to the first measurement epoch p of its group
+    (consecutive measurement epochs, as many as hold at most ``max_rows`` rows; an epoch with
+    more is a group of its own): H_e·Φ(e, p), Φ(e, p) = Φ_e ⋯ Φ_{p+1} — exact where no
+    process noise enters between p and e (then x_e = Φ(e, p)·x_p), which it leaves out. The
+    rows stay in their order. Returns (H, row epoch) of the folded rows."""
+    epochs, counts = np.unique(row_epoch, return_counts=True)
+    if len(epochs) < 2:
         return H, row_epoch
-    kept = epochs[::epochs_per_fold]
+    starts, rows = [], 0
+    for e, c in zip(epochs.tolist(), counts.tolist()):
+        if not starts or rows + c > max_rows:
+            starts.append(e)
+            rows = 0
+        rows += c
+    kept = np.asarray(starts)
     to = kept[np.searchsorted(kept, row_epoch, side="right") - 1]
     H_f = H.copy()
     first = np.searchsorted(row_epoch, epochs).tolist()

@@ -139,17 +139,19 @@ def _transitions(rng, E, n):
 
 def test_folded_rows_map_each_row_through_the_dense_transition():
     """:func:`folded_rows` against states propagated here epoch by epoch (x_e = Φ_e x_{e−1}):
-    each folded row on the first measurement epoch of its group of 4 sees H·x of its own
-    epoch; gaps between measurement epochs and several rows per epoch included."""
+    each folded row on the first measurement epoch of its group (at most 4 rows; an epoch of
+    more rows alone) sees H·x of its own epoch; gaps between measurement epochs and several
+    rows per epoch included."""
     rng = np.random.default_rng(5)
     E, n = 60, 6
     Fs = _transitions(rng, E, n)
-    row_epoch = np.array([2, 2, 3, 5, 9, 9, 9, 10, 11, 20, 21, 21, 22, 23, 40, 41, 59])
+    row_epoch = np.array([2, 2, 3, 5, 9, 9, 9, 10, 11, 20, 21, 21, 22, 23, 30, 30, 30, 30, 30, 40, 41, 59])
     H = rng.standard_normal((len(row_epoch), n))
     H_f, to = folded_rows(Fs, H, row_epoch, 4)
-    epochs = np.unique(row_epoch)
-    first_of_group = {int(e): int(epochs[(k // 4) * 4]) for k, e in enumerate(epochs)}
-    assert to.tolist() == [first_of_group[int(e)] for e in row_epoch]
+    # groups of at most 4 rows, written out: {2, 2, 3, 5}, {9, 9, 9, 10}, {11, 20, 21, 21},
+    # {22, 23}, {30 ×5} (alone: more than 4), {40, 41, 59}
+    expected = [2, 2, 2, 2, 9, 9, 9, 9, 11, 11, 11, 11, 22, 22, 30, 30, 30, 30, 30, 40, 40, 40]
+    assert to.tolist() == expected
     for trial in range(3):
         x = np.empty((E, n))
         x[0] = rng.standard_normal(n)
@@ -157,8 +159,8 @@ def test_folded_rows_map_each_row_through_the_dense_transition():
             x[e] = Fs[e] @ x[e - 1]
         np.testing.assert_allclose(np.einsum("ri,ri->r", H_f, x[to]), np.einsum("ri,ri->r", H, x[row_epoch]),
                                    rtol=1e-10, atol=1e-10)
-    same = folded_rows(Fs, H, row_epoch, 1)
-    assert same[0] is H and same[1] is row_epoch
+    one = folded_rows(Fs, H, row_epoch[:2], 4)
+    assert one[0] is H and one[1].tolist() == [2, 2]
 
 
 @pytest.mark.parametrize("noise", [0.0, 1e-2])
@@ -186,7 +188,7 @@ def test_a_folded_pass_without_process_noise_is_the_unfolded_smoother_at_t0(nois
         return xs[0, :, 0], Pss[0]
 
     x_ref, P_ref = smoothed_t0(H, row_epoch)
-    x_f, P_f = smoothed_t0(*folded_rows(Fs, H, row_epoch, 5))
+    x_f, P_f = smoothed_t0(*folded_rows(Fs, H, row_epoch, 10))
     differs = max(np.max(np.abs(x_f - x_ref) / np.sqrt(np.diag(P_ref))),
                   np.max(np.abs(P_f - P_ref)) / np.max(np.abs(P_ref)))
     print(f"\nprocess noise {noise}: folded against unfolded smoothed t0, largest difference {differs:.2e}")
