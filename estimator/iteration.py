@@ -264,7 +264,7 @@ Nor is it the objective of a Schmidt filter (consider parameters): its estimate 
 rows the considered biases correlate less than the cost does. The line search is kept
 where it matters — far from the solution, where the linearization is off."""
 
-LINEARIZATION_TOLERANCE_SIGMA = 0.1
+LINEARIZATION_TOLERANCE_SIGMA = 0.25
 """A larger step the cost refuses is taken whole, too, when it is measured to be in the
 linear regime: the nominal it leads to reproduces the linearization's prediction
 y − H·Φ(t, t0)·δx₀ of every residual in the cost to within this fraction of the row's σ
@@ -272,7 +272,9 @@ y − H·Φ(t, t0)·δx₀ of every residual in the cost to within this fraction
 step is the linear estimator's own solution. Measured on sts1_nominal with
 ``station_parameters: consider``: the 3.4σ Schmidt step has a 0.073σ error and raises the
 noise-free cost 16,354 → 19,318 as the linear model predicts (its measurement term: 19,421
-predicted, 19,292 re-integrated); the 47σ step before it has 5.0σ."""
+predicted, 19,292 re-integrated); the 47σ step before it has 5.0σ. Seed 2's runs 0 and 84
+stopped unconverged at 0.1σ (3.3σ and 1.1σ steps with 0.106σ and 0.105σ errors): 0.25σ
+still sits 20× below the far steps' errors."""
 
 
 def linearization_error(Fs: np.ndarray, y_pre: np.ndarray, H: np.ndarray, row_epoch: np.ndarray,
