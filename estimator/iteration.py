@@ -11,7 +11,7 @@ terms; Bell 1994, the iterated Kalman smoother as Gauss–Newton; backtracking l
 Nocedal & Wright §3.1), re-linearize, until the correction is far below its σ. Far from
 the solution the passes run on the measurement epochs only (:func:`reduced_grid`), with
 the rows of a few measurement epochs folded onto the first of them (:data:`FOLD_ROWS`,
-:func:`folded_rows`) while the last correction was above :data:`FOLD_ABOVE_SIGMA`; once a
+:func:`folded_rows`; not with consider states); once a
 step was in the linear regime the next pass runs on every epoch and, when it converges, is
 the result.
 """
@@ -91,12 +91,11 @@ def iterate(problem: Problem, P0: np.ndarray, Qs: np.ndarray, sigma: np.ndarray,
         # likely the last: every epoch, so that it is the result (not run again below)
         full_grid = bool(history) and (history[-1]["max_correction_sigma"] < LINEAR_REGIME_SIGMA
                                        or history[-1].get("undamped", False))
-        # farther still (the start, or after a correction of many σ): the rows of a few
-        # epochs at a time, folded onto the first (the step's direction; the result never).
-        # Not with consider states: a Schmidt update of many rows at once is not the same as
-        # one per epoch (their estimate is restored after each)
-        far = (not history or history[-1]["max_correction_sigma"] >= FOLD_ABOVE_SIGMA) and not len(problem.consider)
-        H_r, row_f = folded_rows(Fs, H, row_epoch, FOLD_ROWS) if far and not full_grid else (H, row_epoch)
+        # on the reduced grid the rows of a few epochs at a time, folded onto the first (the
+        # step's direction; the result never). Not with consider states: a Schmidt update of
+        # many rows at once is not the same as one per epoch (their estimate is restored after each)
+        fold = not full_grid and not len(problem.consider)
+        H_r, row_f = folded_rows(Fs, H, row_epoch, FOLD_ROWS) if fold else (H, row_epoch)
         Fr, Qr, row_r = (Fs, Qs, row_epoch) if full_grid else reduced_grid(Fs, Qs, row_f)
         kf, Xs, Ps, innov, nis, accepted, reason = forward_pass(x0, P0, Fr, Qr, y_pre, H_r, sigma, row_r,
                                                                 postfit_reject, options, position_states,
@@ -201,12 +200,6 @@ groups would make a run's result depend on the machine's thread count (a dask wo
 runs with one). Measured on sts1_nominal (seed 1): every iteration's largest correction the
 same to 0.001σ as unfolded (20.312, 51.312, 58.732, 0.506σ)."""
 
-FOLD_ABOVE_SIGMA = 1.0
-"""Rows are folded in a pass whose previous correction was at least this large (or on the
-first pass), unless the problem has consider states; after a step in the linear regime every
-pass runs unfolded on every epoch."""
-
-
 def folded_rows(Fs: np.ndarray, H: np.ndarray, row_epoch: np.ndarray, max_rows: int):
     """Each row of measurement epoch e moved to the first measurement epoch p of its group
     (consecutive measurement epochs, as many as hold at most ``max_rows`` rows; an epoch with
@@ -227,13 +220,13 @@ def folded_rows(Fs: np.ndarray, H: np.ndarray, row_epoch: np.ndarray, max_rows: 
     H_f = H.copy()
     first = np.searchsorted(row_epoch, epochs).tolist()
     last = np.searchsorted(row_epoch, epochs, side="right").tolist()
-    Phi, at, base = None, -1, -1
+    Phi, at = None, -1                      # Φ(at, p) of the current group
     for e, a, b in zip(epochs.tolist(), first, last):
         p = int(to[a])
         if p == e:
             continue
-        if p != base:                       # a new group: Φ(p, p) = I
-            Phi, at, base = np.eye(Fs.shape[1]), p, p
+        if at < p:                          # a new group: Φ(p, p) = I
+            Phi, at = np.eye(Fs.shape[1]), p
         for k in range(at + 1, e + 1):
             Phi = Fs[k] @ Phi
         at = e
